@@ -1,0 +1,350 @@
+"""The A1 thermal-aware locomotion environment (paper section III): an rsl-rl ``VecEnv``.
+
+One control step (50 Hz): actions -> joint targets -> 4 PD substeps in the simulator (which also
+accumulates each joint's RMS torque) -> one step of the thermal network fed by the RMS torques ->
+terminations and reward terms -> resets of the envs that are done -> observations.
+
+Observation groups:
+
+- ``policy`` (N, 6 * 57): the last 6 proprioceptive frames o_t, newest first (paper eq. 5);
+- ``critic`` (N, 63): o_t, the privileged base linear velocity (3) and external force (3).
+
+o_t = command (3), base angular velocity (3), projected gravity (3), joint positions relative to the
+default pose (12), joint velocities (12), reported motor temperatures (12), previous action (12).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from legged_thermal.envs.config import TaskConfig
+from legged_thermal.envs.randomisation import RandomisationManager
+from legged_thermal.rewards import RewardManager, StepData
+from legged_thermal.sim import A1Sim, quat_rotate_inverse
+from legged_thermal.thermal import ThermalNetwork, load_thermal_params
+
+FRAME_DIM = 57
+CRITIC_DIM = FRAME_DIM + 6
+JOINT_GROUPS = ("joint_pos", "joint_vel", "motor_temperature", "last_action")
+BLOCK_AXES = {"command": ("vx", "vy", "yaw_rate")}
+
+
+def frame_layout(joint_names: list[str]) -> list[tuple[str, int]]:
+    """(name, size) of each block of o_t in order, e.g. ``("joint_pos", 12)``."""
+    return [
+        ("command", 3),
+        ("base_ang_vel", 3),
+        ("projected_gravity", 3),
+        *[(group, len(joint_names)) for group in JOINT_GROUPS],
+    ]
+
+
+class A1ThermalEnv(VecEnv):
+    """Batched A1 robots with a whole-body thermal network; see the module docstring.
+
+    Args:
+        cfg: the resolved task config.
+        device: ``cuda``, ``cuda:N`` or ``cpu``.
+        num_envs: overrides ``cfg.env.num_envs``.
+    """
+
+    def __init__(self, cfg: TaskConfig, *, device: str, num_envs: int | None = None) -> None:
+        self.cfg = cfg
+        env_cfg = cfg.env
+        self.num_envs = num_envs or env_cfg.num_envs
+        self.num_actions = 12
+        self.sim = A1Sim(cfg.sim, self.num_envs, device, seed=cfg.seed)
+        self.device = self.sim.device
+        self.dt = cfg.sim.sim_dt * cfg.sim.decimation
+        self.max_episode_length = math.ceil(env_cfg.episode_length_s / self.dt)
+        self.t_max = env_cfg.thermal.t_max
+
+        params = load_thermal_params(env_cfg.thermal.params_file or None)
+        if env_cfg.thermal.joule_coeff > 0.0:
+            params = dataclasses.replace(params, joule_coeff=env_cfg.thermal.joule_coeff)
+        self.thermal = ThermalNetwork(params, self.num_envs, self.device, dt=self.dt)
+        self.gamma_T = float(self.thermal.gamma_T)
+
+        self.reward_manager = RewardManager(cfg.rewards, self.num_envs, self.dt, self.device)
+        self.randomisation = RandomisationManager(cfg.randomisation, self.device, cfg.seed, self.dt)
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(cfg.seed)
+
+        n, dev = self.num_envs, self.device
+        self.all_env_ids = torch.arange(n, device=dev)
+        self.default_joint_pos = self.sim.default_joint_pos.to(dev)
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
+        self.actions = torch.zeros(n, 12, device=dev)
+        self.prev_actions = torch.zeros(n, 12, device=dev)
+        self.prev_prev_actions = torch.zeros(n, 12, device=dev)
+        self.last_joint_vel = torch.zeros(n, 12, device=dev)
+        self.commands = torch.zeros(n, 3, device=dev)
+        self.reported_temperature = torch.zeros(n, 12, device=dev)
+        self.history = torch.zeros(n, env_cfg.observations.history_length, FRAME_DIM, device=dev)
+        self.critic_obs = torch.zeros(n, CRITIC_DIM, device=dev)
+        # State written by the randomisation terms (nominal values when a term is disabled).
+        self.payload_mass = torch.zeros(n, device=dev)
+        self.com_offset = torch.zeros(n, 3, device=dev)
+        self.external_force = torch.zeros(n, 3, device=dev)
+        self.reset_joint_pos = self.default_joint_pos.repeat(n, 1)
+        self.reset_motor_temperature = torch.full((n, 12), 35.0, device=dev)
+        self.reset_ambient = torch.full((n,), 25.0, device=dev)
+        self.nominal_reset_temperature = 35.0
+        self.nominal_ambient = 25.0
+
+        self._scales = self._frame_scales()
+        self._noise = self._frame_noise()
+        self.randomisation.apply("startup", self, self.all_env_ids)
+        self.reset_envs(self.all_env_ids)
+        frame = self._frame()
+        self.history[:] = frame.unsqueeze(1)
+        self.critic_obs = self._critic(frame)
+        self.extras: dict[str, Any] = {}
+
+    # ----------------------------------------------------------------------------------------- VecEnv API
+
+    def get_observations(self) -> TensorDict:
+        """The ``policy`` (N, 342) and ``critic`` (N, 63) groups."""
+        return TensorDict(
+            {"policy": self.history.flatten(1), "critic": self.critic_obs}, batch_size=[self.num_envs]
+        )
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """One control step; see the module docstring."""
+        env_cfg = self.cfg.env
+        self.prev_prev_actions.copy_(self.prev_actions)
+        self.prev_actions.copy_(self.actions)
+        self.actions.copy_(torch.clamp(actions, -env_cfg.action_clip, env_cfg.action_clip))
+        self.sim.step(self.default_joint_pos + env_cfg.action_scale * self.actions)
+        temperature, dTdt = self.thermal.step(self.sim.torque_rms, torch.abs(self.sim.joint_vel))
+        self._update_reported_temperature(temperature)
+        self.episode_length_buf += 1
+        self.randomisation.step(self)
+        self._resample_commands(self._command_due())
+
+        data = self._step_data(temperature, dTdt)
+        terminated = self._terminated(data)
+        time_outs = self.episode_length_buf >= self.max_episode_length
+        data = dataclasses.replace(data, terminated=terminated)
+        rewards = self.reward_manager.compute(data)
+        self.last_joint_vel.copy_(self.sim.joint_vel)
+
+        frame = self._frame()
+        critic_pre_reset = self._critic(frame)
+        dones = terminated | time_outs
+        log = self._step_log(data)
+        env_ids = dones.nonzero(as_tuple=False).flatten()
+        if len(env_ids) > 0:
+            log.update(self.reset_envs(env_ids))
+            frame = torch.where(dones.unsqueeze(1), self._frame(), frame)
+        self.history = torch.roll(self.history, 1, dims=1)
+        self.history[:, 0] = frame
+        if len(env_ids) > 0:
+            self.history[env_ids] = frame[env_ids].unsqueeze(1)
+        self.critic_obs = self._critic(frame)
+        self.extras = {"time_outs": time_outs, "log": log, "critic_pre_reset": critic_pre_reset}
+        return self.get_observations(), rewards, dones, self.extras
+
+    # ------------------------------------------------------------------------------------------ resets
+
+    def reset_envs(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Start new episodes for ``env_ids``; returns episode statistics for logging."""
+        log = self.reward_manager.reset(env_ids, self.cfg.env.episode_length_s)
+        log["episode/length_s"] = self.episode_length_buf[env_ids].float().mean() * self.dt
+        self.reset_joint_pos[env_ids] = self.default_joint_pos
+        self.reset_motor_temperature[env_ids] = self.nominal_reset_temperature
+        self.reset_ambient[env_ids] = self.nominal_ambient
+        self.randomisation.apply("reset", self, env_ids)
+        lo, hi = self.sim.joint_limits[:, 0], self.sim.joint_limits[:, 1]
+        joint_pos = torch.clamp(self.reset_joint_pos[env_ids], lo, hi)
+        joint_vel = torch.zeros_like(joint_pos)
+        self.sim.reset_envs(env_ids, joint_pos, joint_vel)
+        self.thermal.reset(env_ids, self.reset_motor_temperature[env_ids], self.reset_ambient[env_ids])
+        self.reported_temperature[env_ids] = self.reset_motor_temperature[env_ids]
+        self.episode_length_buf[env_ids] = 0
+        self.actions[env_ids] = 0.0
+        self.prev_actions[env_ids] = 0.0
+        self.prev_prev_actions[env_ids] = 0.0
+        self.last_joint_vel[env_ids] = joint_vel
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        mask[env_ids] = True
+        self._resample_commands(mask)
+        return log
+
+    # ------------------------------------------------------------------------------------------ commands
+
+    def _command_due(self) -> torch.Tensor:
+        period = round(self.cfg.env.commands.resample_time_s / self.dt)
+        if period <= 0:
+            return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        return self.episode_length_buf % period == 0
+
+    def _resample_commands(self, mask: torch.Tensor) -> None:
+        """New uniform commands for the envs in ``mask`` (N,) bool, without a host sync."""
+        c = self.cfg.env.commands
+        u = torch.rand(self.num_envs, 4, generator=self.generator, device=self.device)
+        ranges = torch.tensor([c.lin_vel_x, c.lin_vel_y, c.ang_vel_yaw], device=self.device)
+        new = ranges[:, 0] + (ranges[:, 1] - ranges[:, 0]) * u[:, :3]
+        small = torch.linalg.vector_norm(new[:, :2], dim=1) < c.small_command_threshold
+        new[:, :2] *= (~small).unsqueeze(1)
+        new *= (u[:, 3:] >= c.standing_fraction).float()
+        self.commands = torch.where(mask.unsqueeze(1), new, self.commands)
+
+    # --------------------------------------------------------------------------------------- step pieces
+
+    def _update_reported_temperature(self, temperature: torch.Tensor) -> None:
+        """The robot's temperature reading: a first-order lag of the true value (quantised in _frame)."""
+        lag = self.cfg.env.observations.temperature_lag_s
+        alpha = 1.0 if lag <= 0.0 else 1.0 - math.exp(-self.dt / lag)
+        self.reported_temperature += alpha * (temperature - self.reported_temperature)
+
+    def _step_data(self, temperature: torch.Tensor, dTdt: torch.Tensor) -> StepData:
+        sim = self.sim
+        base_pos = sim.base_pos
+        foot_rel_w = sim.foot_pos_w - base_pos.unsqueeze(1)
+        quat = sim.base_quat.unsqueeze(1).expand(-1, foot_rel_w.shape[1], -1)
+        return StepData(
+            command=self.commands,
+            base_lin_vel_b=sim.base_lin_vel_b,
+            base_ang_vel_b=sim.base_ang_vel_b,
+            projected_gravity_b=sim.projected_gravity_b,
+            base_height=sim.base_height,
+            joint_pos=sim.joint_pos,
+            joint_vel=sim.joint_vel,
+            joint_acc=(sim.joint_vel - self.last_joint_vel) / self.dt,
+            joint_torque=sim.joint_torque,
+            actions=self.actions,
+            prev_actions=self.prev_actions,
+            prev_prev_actions=self.prev_prev_actions,
+            foot_pos_b=quat_rotate_inverse(quat, foot_rel_w),
+            foot_vel_w=sim.foot_vel_w,
+            motor_temperature=temperature,
+            motor_dTdt=dTdt,
+            terminated=torch.zeros(self.num_envs, dtype=torch.bool, device=self.device),
+            gamma_T=self.gamma_T,
+        )
+
+    def _terminated(self, data: StepData) -> torch.Tensor:
+        t = self.cfg.env.terminations
+        done = data.base_height < t.min_base_height
+        done |= -data.projected_gravity_b[:, 2] < t.max_tilt_cos
+        if t.contact_bodies:
+            done |= self.sim.trunk_contact | self.sim.thigh_contact.any(dim=1)
+        return done
+
+    def _step_log(self, data: StepData) -> dict[str, torch.Tensor]:
+        temperature = data.motor_temperature
+        log = {f"reward/{name}": value.mean() for name, value in self.reward_manager.last_values.items()}
+        log["thermal/max_temperature_C"] = temperature.max()
+        log["thermal/mean_temperature_C"] = temperature.mean()
+        log["thermal/frac_motors_above_tmax"] = (temperature > self.t_max).float().mean()
+        lin_err = torch.linalg.vector_norm(data.command[:, :2] - data.base_lin_vel_b[:, :2], dim=1)
+        log["tracking/lin_vel_xy_error"] = lin_err.mean()
+        log["tracking/ang_vel_z_error"] = torch.abs(data.command[:, 2] - data.base_ang_vel_b[:, 2]).mean()
+        log.update(self.randomisation.log())
+        return log
+
+    # ----------------------------------------------------------------------------------------- observations
+
+    def _frame_scales(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-entry (offset, scale) of o_t: obs = (x - offset) * scale."""
+        o = self.cfg.env.observations
+        scale = torch.cat(
+            [
+                torch.tensor([o.lin_vel_scale, o.lin_vel_scale, o.ang_vel_scale]),
+                torch.full((3,), o.ang_vel_scale),
+                torch.ones(3),
+                torch.full((12,), o.joint_pos_scale),
+                torch.full((12,), o.joint_vel_scale),
+                torch.full((12,), o.temperature_scale),
+                torch.ones(12),
+            ]
+        )
+        offset = torch.zeros(FRAME_DIM)
+        offset[9:21] = self.default_joint_pos.cpu()
+        offset[33:45] = o.temperature_offset
+        return offset.to(self.device), scale.to(self.device)
+
+    def _frame_noise(self) -> torch.Tensor:
+        """Uniform noise amplitude per entry of o_t, in physical units."""
+        o = self.cfg.env.observations
+        noise = torch.zeros(FRAME_DIM)
+        if o.noise:
+            noise[3:6] = o.ang_vel_noise
+            noise[6:9] = o.gravity_noise
+            noise[9:21] = o.joint_pos_noise
+            noise[21:33] = o.joint_vel_noise
+        return noise.to(self.device)
+
+    def _frame(self) -> torch.Tensor:
+        """o_t (N, 57) from the current state, scaled, with sensor noise."""
+        sim = self.sim
+        quantum = self.cfg.env.observations.temperature_quantum
+        temperature = self.reported_temperature
+        if quantum > 0.0:
+            temperature = torch.round(temperature / quantum) * quantum
+        raw = torch.cat(
+            [
+                self.commands,
+                sim.base_ang_vel_b,
+                sim.projected_gravity_b,
+                sim.joint_pos,
+                sim.joint_vel,
+                temperature,
+                self.actions,
+            ],
+            dim=1,
+        )
+        u = torch.rand(raw.shape, generator=self.generator, device=self.device)
+        raw = raw + (2.0 * u - 1.0) * self._noise
+        offset, scale = self._scales
+        return (raw - offset) * scale
+
+    def _critic(self, frame: torch.Tensor) -> torch.Tensor:
+        o = self.cfg.env.observations
+        return torch.cat(
+            [frame, self.sim.base_lin_vel_b * o.lin_vel_scale, self.external_force * o.external_force_scale],
+            dim=1,
+        )
+
+    # -------------------------------------------------------------------------------------------- export
+
+    def policy_spec(self) -> dict[str, Any]:
+        """Everything needed to run the policy elsewhere; written as ``policy.json`` beside the export."""
+        offset, scale = self._scales
+        names = [
+            f"{block}/{entry}"
+            for block, size in frame_layout(self.sim.joint_names)
+            for entry in (self.sim.joint_names if size == 12 else BLOCK_AXES.get(block, ("x", "y", "z")))
+        ]
+        sim_cfg = self.cfg.sim
+        return {
+            "task": self.cfg.task,
+            "obs_frame_dim": FRAME_DIM,
+            "history_length": self.cfg.env.observations.history_length,
+            "history_order": "newest_first",
+            "num_actions": self.num_actions,
+            "obs_names": names,
+            "obs_layout": [{"name": block, "size": size} for block, size in frame_layout(self.sim.joint_names)],
+            "obs_offset": offset.tolist(),
+            "obs_scale": scale.tolist(),
+            "command_units": ["m/s", "m/s", "rad/s"],
+            "temperature_quantum_C": self.cfg.env.observations.temperature_quantum,
+            "joint_names": list(self.sim.joint_names),
+            "default_joint_pos": self.default_joint_pos.tolist(),
+            "action_scale": self.cfg.env.action_scale,
+            "action_clip": self.cfg.env.action_clip,
+            "target": "joint_pos = default_joint_pos + action_scale * action",
+            "kp": sim_cfg.kp,
+            "kd": sim_cfg.kd,
+            "control_period_s": self.dt,
+            "sim_dt_s": sim_cfg.sim_dt,
+            "torque_limit_Nm": sim_cfg.torque_limit,
+            "t_max_C": self.t_max,
+        }

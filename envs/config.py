@@ -1,0 +1,141 @@
+"""The task config schema: every section is a frozen dataclass, a task TOML file overrides it.
+
+Importing this module imports the simulator's and the learner's config dataclasses only (no Warp kernels
+are built and no model is loaded).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from legged_thermal.envs.randomisation import RANDOMISATION_TERMS, RandomisationParams
+from legged_thermal.learning.runner import TrainConfig
+from legged_thermal.rewards import REWARD_TERMS, RewardParams
+from legged_thermal.sim import SimConfig
+
+
+@dataclass(frozen=True)
+class CommandConfig:
+    """Omnidirectional velocity commands, resampled during the episode."""
+
+    lin_vel_x: tuple[float, float] = (-1.0, 1.2)
+    """Forward velocity range [m/s]."""
+    lin_vel_y: tuple[float, float] = (-0.6, 0.6)
+    """Lateral velocity range [m/s]."""
+    ang_vel_yaw: tuple[float, float] = (-1.0, 1.0)
+    """Yaw rate range [rad/s]."""
+    resample_time_s: float = 10.0
+    """Time between resamplings [s]; 0 keeps the command of the reset for the whole episode."""
+    standing_fraction: float = 0.05
+    """Fraction of sampled commands set to zero (standing still) [-]."""
+    small_command_threshold: float = 0.1
+    """Planar commands with a norm below this are set to zero [m/s]."""
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """Scales and noise of the proprioceptive frame o_t (paper eq. 5); obs = (x - offset) * scale."""
+
+    history_length: int = 6
+    """Frames in the ``policy`` group, newest first."""
+    lin_vel_scale: float = 2.0
+    """Base linear velocity (commands v_x, v_y and the privileged velocity) [1/(m/s)]."""
+    ang_vel_scale: float = 0.25
+    """Base angular velocity and the yaw-rate command [1/(rad/s)]."""
+    joint_pos_scale: float = 1.0
+    """Joint positions relative to the default pose [1/rad]."""
+    joint_vel_scale: float = 0.05
+    """Joint velocities [1/(rad/s)]."""
+    temperature_offset: float = 60.0
+    """Temperatures are observed relative to this value [C] (T_max)."""
+    temperature_scale: float = 0.1
+    """Temperature scale [1/K]."""
+    external_force_scale: float = 0.02
+    """Privileged external force (critic only) [1/N]."""
+    noise: bool = True
+    """Add uniform sensor noise (the amplitudes below, in physical units)."""
+    ang_vel_noise: float = 0.2
+    """[rad/s]"""
+    gravity_noise: float = 0.05
+    """[-]"""
+    joint_pos_noise: float = 0.01
+    """[rad]"""
+    joint_vel_noise: float = 1.5
+    """[rad/s]"""
+    temperature_quantum: float = 1.0
+    """The robot reports motor temperatures in whole degrees: observed T is rounded to this [K]; 0 = off."""
+    temperature_lag_s: float = 1.0
+    """Time constant of the first-order lag of the reported temperature [s]; 0 = no lag."""
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    """Episode ends other than the time-out."""
+
+    contact_bodies: bool = True
+    """End on trunk or thigh contact with the ground."""
+    min_base_height: float = 0.15
+    """End when the base is lower than this above the ground [m]."""
+    max_tilt_cos: float = 0.5
+    """End when the base's up axis is tipped so far that -g_z (cos of the tilt) falls below this [-]."""
+
+
+@dataclass(frozen=True)
+class ThermalEnvConfig:
+    """The thermal network inside the environment."""
+
+    params_file: str = ""
+    """Thermal parameter file; empty = the packaged ``resources/robots/a1/thermal.toml``."""
+    joule_coeff: float = 0.0
+    """Override of the Joule coefficient k [W/Nm^2]; 0 keeps the file's (calibrated) value."""
+    t_max: float = 60.0
+    """Protection temperature T_max [C]: logged, observed relative to, and used by evaluations."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The environment as a whole."""
+
+    num_envs: int = 4096
+    """Parallel envs (``--num-envs``)."""
+    episode_length_s: float = 20.0
+    """Episode length [s]."""
+    action_scale: float = 0.25
+    """Joint target = default pose + action_scale * action [rad]."""
+    action_clip: float = 100.0
+    """Actions are clipped to +-this before scaling [-]."""
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    observations: ObservationConfig = field(default_factory=ObservationConfig)
+    terminations: TerminationConfig = field(default_factory=TerminationConfig)
+    thermal: ThermalEnvConfig = field(default_factory=ThermalEnvConfig)
+
+
+def _default_rewards() -> dict[str, RewardParams]:
+    """Every registered reward term at its defaults (weight 0 = off); the task files set the weights."""
+    return {name: REWARD_TERMS.get(name).Params() for name in REWARD_TERMS.names()}
+
+
+def _default_randomisation() -> dict[str, RandomisationParams]:
+    """Every registered randomisation term at its defaults (the paper's table 1, enabled)."""
+    return {name: RANDOMISATION_TERMS.get(name).Params() for name in RANDOMISATION_TERMS.names()}
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Everything a training run needs; saved as ``config.toml`` in the run folder."""
+
+    task: str = "a1_thermal"
+    """Registered task name."""
+    seed: int = 1
+    """Seed of the simulator, randomisation, policy initialisation and PPO."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    rewards: dict[str, RewardParams] = field(
+        default_factory=_default_rewards, metadata={"registry": REWARD_TERMS}
+    )
+    """Reward terms by key: ``[rewards.<key>] weight = ...`` plus the term's parameters."""
+    randomisation: dict[str, RandomisationParams] = field(
+        default_factory=_default_randomisation, metadata={"registry": RANDOMISATION_TERMS}
+    )
+    """Randomisation terms by key: ``[randomisation.<key>] mode, range, enabled``."""
+    train: TrainConfig = field(default_factory=TrainConfig)

@@ -1,0 +1,294 @@
+"""Domain randomisation terms (the paper's table 1), one registered class each, and their manager.
+
+A term has a frozen ``Params`` dataclass with its range and its ``mode``:
+
+- ``startup``: sampled once for every env when the environment is built,
+- ``reset``: sampled for the envs being reset, before their new episode starts,
+- ``interval``: sampled for every env each ``interval_s`` seconds.
+
+``__call__(env, env_ids)`` samples with the term's own seeded generator, writes the values where they
+act (simulator hooks, the thermal reset state, the env's reset joint state) and returns what it sampled,
+so that the manager can log it.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar, Literal
+
+import torch
+
+from legged_thermal.registry import Registry
+
+if TYPE_CHECKING:
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+Mode = Literal["startup", "reset", "interval"]
+
+
+@dataclass(frozen=True)
+class RandomisationParams:
+    """Parameters every randomisation term has."""
+
+    enabled: bool = True
+    """False switches the term off (the nominal value then applies)."""
+    mode: Mode = "reset"
+    """When the term samples: startup, reset or interval."""
+    interval_s: float = 10.0
+    """Period of interval mode [s]."""
+    range: tuple[float, float] = (0.0, 0.0)
+    """Uniform sampling range [min, max] (units per term)."""
+
+
+class RandomisationTerm:
+    """Base of the registered randomisation terms."""
+
+    Params: ClassVar[type[RandomisationParams]] = RandomisationParams
+    shape: ClassVar[tuple[int, ...]] = ()
+    """Shape of one env's sample."""
+
+    def __init__(self, name: str, params: RandomisationParams, device: torch.device, seed: int) -> None:
+        self.name = name
+        self.params = params
+        self.generator = torch.Generator(device=device)
+        self.generator.manual_seed(seed + zlib.crc32(name.encode()))
+
+    def sample(self, n: int, device: torch.device) -> torch.Tensor:
+        """``n`` values uniform in the range, shape (n, *shape)."""
+        lo, hi = self.params.range
+        u = torch.rand((n, *self.shape), generator=self.generator, device=device)
+        return lo + (hi - lo) * u
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        """Sample for ``env_ids``, apply, and return the samples."""
+        raise NotImplementedError
+
+
+RANDOMISATION_TERMS: Registry[type[RandomisationTerm]] = Registry("randomisation term")
+
+
+@dataclass(frozen=True)
+class PayloadMassParams(RandomisationParams):
+    mode: Mode = "startup"
+    range: tuple[float, float] = (0.0, 4.0)
+    """Extra mass on the trunk [kg]."""
+
+
+@RANDOMISATION_TERMS.register("payload_mass")
+class PayloadMass(RandomisationTerm):
+    """Payload on the trunk [kg]."""
+
+    Params = PayloadMassParams
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        mass = self.sample(len(env_ids), env.device)
+        env.payload_mass[env_ids] = mass
+        env.sim.set_payload(env_ids, env.payload_mass[env_ids], env.com_offset[env_ids])
+        return mass
+
+
+@dataclass(frozen=True)
+class ComDisplacementParams(RandomisationParams):
+    mode: Mode = "startup"
+    range: tuple[float, float] = (-0.1, 0.1)
+    """Displacement of the trunk's centre of mass per axis [m]."""
+
+
+@RANDOMISATION_TERMS.register("com_displacement")
+class ComDisplacement(RandomisationTerm):
+    """Displacement of the trunk (with payload) centre of mass, per axis [m]."""
+
+    Params = ComDisplacementParams
+    shape = (3,)
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        offset = self.sample(len(env_ids), env.device)
+        env.com_offset[env_ids] = offset
+        env.sim.set_payload(env_ids, env.payload_mass[env_ids], env.com_offset[env_ids])
+        return offset
+
+
+@dataclass(frozen=True)
+class ExternalForceParams(RandomisationParams):
+    range: tuple[float, float] = (-30.0, 30.0)
+    """Persistent force on the trunk per world axis [N]."""
+
+
+@RANDOMISATION_TERMS.register("external_force")
+class ExternalForce(RandomisationTerm):
+    """A persistent external force on the trunk, per world axis [N]; the critic observes it."""
+
+    Params = ExternalForceParams
+    shape = (3,)
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        force = self.sample(len(env_ids), env.device)
+        env.external_force[env_ids] = force
+        env.sim.set_external_force(env_ids, force)
+        return force
+
+
+@dataclass(frozen=True)
+class GroundFrictionParams(RandomisationParams):
+    mode: Mode = "startup"
+    range: tuple[float, float] = (0.2, 1.25)
+    """Friction coefficient of the robot-ground contact [-]."""
+
+
+@RANDOMISATION_TERMS.register("ground_friction")
+class GroundFriction(RandomisationTerm):
+    """Ground friction coefficient [-], set on the robot's contact shapes (the ground is shared)."""
+
+    Params = GroundFrictionParams
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        mu = self.sample(len(env_ids), env.device)
+        env.sim.set_friction(env_ids, mu)
+        return mu
+
+
+@dataclass(frozen=True)
+class InitialJointPositionsParams(RandomisationParams):
+    range: tuple[float, float] = (0.5, 1.5)
+    """Scale of the nominal (default) joint positions at reset [-]."""
+
+
+@RANDOMISATION_TERMS.register("initial_joint_positions")
+class InitialJointPositions(RandomisationTerm):
+    """Initial joint positions as a per-joint multiple of the nominal pose, clipped to the joint range."""
+
+    Params = InitialJointPositionsParams
+    shape = (12,)
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        scale = self.sample(len(env_ids), env.device)
+        env.reset_joint_pos[env_ids] = env.sim.default_joint_pos * scale
+        return scale
+
+
+@dataclass(frozen=True)
+class SystemDelayParams(RandomisationParams):
+    range: tuple[float, float] = (0.0, 3.0)
+    """Delay of the joint targets [control steps]; sampled as whole steps."""
+
+
+@RANDOMISATION_TERMS.register("system_delay")
+class SystemDelay(RandomisationTerm):
+    """Action delay of 0-3 control steps (0-60 ms)."""
+
+    Params = SystemDelayParams
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        lo, hi = self.params.range
+        steps = torch.randint(
+            int(lo), int(hi) + 1, (len(env_ids),), generator=self.generator, device=env.device
+        )
+        env.sim.set_action_delay(env_ids, steps)
+        return steps.float()
+
+
+@dataclass(frozen=True)
+class MotorStrengthParams(RandomisationParams):
+    range: tuple[float, float] = (0.8, 1.2)
+    """Scale of every motor's torque [-]."""
+
+
+@RANDOMISATION_TERMS.register("motor_strength")
+class MotorStrength(RandomisationTerm):
+    """Per-motor torque scale [-]."""
+
+    Params = MotorStrengthParams
+    shape = (12,)
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        scale = self.sample(len(env_ids), env.device)
+        env.sim.set_motor_strength(env_ids, scale)
+        return scale
+
+
+@dataclass(frozen=True)
+class InitialMotorTemperatureParams(RandomisationParams):
+    range: tuple[float, float] = (35.0, 70.0)
+    """Initial motor temperatures [C]: T_max - 25 .. T_max + 10 for T_max 60 (the paper's table 1; its
+    text says T_max - 35)."""
+
+
+@RANDOMISATION_TERMS.register("initial_motor_temperature")
+class InitialMotorTemperature(RandomisationTerm):
+    """Initial temperature of every motor [C], each drawn independently."""
+
+    Params = InitialMotorTemperatureParams
+    shape = (12,)
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        temperature = self.sample(len(env_ids), env.device)
+        env.reset_motor_temperature[env_ids] = temperature
+        return temperature
+
+
+@dataclass(frozen=True)
+class AmbientTemperatureParams(RandomisationParams):
+    range: tuple[float, float] = (0.0, 35.0)
+    """Ambient (environment node) temperature [C]."""
+
+
+@RANDOMISATION_TERMS.register("ambient_temperature")
+class AmbientTemperature(RandomisationTerm):
+    """Ambient temperature [C]."""
+
+    Params = AmbientTemperatureParams
+
+    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+        ambient = self.sample(len(env_ids), env.device)
+        env.reset_ambient[env_ids] = ambient
+        return ambient
+
+
+class RandomisationManager:
+    """Runs the enabled terms of a config table at startup, at reset and at their intervals.
+
+    Reset-mode terms that write the reset state (initial joints, temperatures, ambient) run before the
+    env applies that state, so the order of the table does not matter.
+    """
+
+    def __init__(
+        self, table: Mapping[str, RandomisationParams], device: torch.device, seed: int, dt: float
+    ) -> None:
+        self.dt = dt
+        self.terms = [
+            RANDOMISATION_TERMS.get(name)(name, params, device, seed)
+            for name, params in table.items()
+            if params.enabled
+        ]
+        self.time_since_interval = {t.name: 0.0 for t in self.terms if t.params.mode == "interval"}
+        self.last_samples: dict[str, torch.Tensor] = {}
+
+    def apply(self, mode: Mode, env: A1ThermalEnv, env_ids: torch.Tensor) -> None:
+        """Run every term of ``mode`` for ``env_ids``."""
+        for term in self.terms:
+            if term.params.mode == mode:
+                self.last_samples[term.name] = term(env, env_ids)
+
+    def step(self, env: A1ThermalEnv) -> None:
+        """Advance the interval clocks by one control step and run the terms that are due."""
+        for term in self.terms:
+            if term.name not in self.time_since_interval:
+                continue
+            self.time_since_interval[term.name] += self.dt
+            if self.time_since_interval[term.name] >= term.params.interval_s:
+                self.time_since_interval[term.name] = 0.0
+                self.last_samples[term.name] = term(env, env.all_env_ids)
+
+    def log(self) -> dict[str, torch.Tensor]:
+        """Mean of the latest samples of each term, e.g. ``randomisation/payload_mass``."""
+        return {f"randomisation/{name}": s.float().mean() for name, s in self.last_samples.items()}
+
+    def table(self) -> str:
+        """A printable table of the enabled terms: key, mode and range."""
+        rows = [
+            f"  {t.name:<26} {t.params.mode:<9} [{t.params.range[0]:g}, {t.params.range[1]:g}]"
+            for t in self.terms
+        ]
+        return "randomisation terms (key, mode, range):\n" + "\n".join(rows)

@@ -1,0 +1,1 @@
+"""Evaluation: plots and analyses of logged rollouts."""

@@ -1,0 +1,113 @@
+"""The training job behind ``train.py``: resolve the config, make the run folder and the env, run PPO."""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+from pathlib import Path
+
+from legged_thermal.config import build, to_toml
+from legged_thermal.envs.config import TaskConfig
+from legged_thermal.envs.tasks import TASKS
+
+CPU_NUM_ENVS = 64
+"""Default env count on a CPU, where the task's thousands of envs would take minutes per iteration."""
+
+
+def default_device() -> str:
+    """``cuda`` when a GPU is present, else ``cpu``."""
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:
+    """The task's TOML files, then ``--config`` files, then the flags and ``--set`` overrides."""
+    overrides = [f'task="{args.task}"']
+    if args.num_envs is not None:
+        overrides.append(f"env.num_envs={args.num_envs}")
+    elif device == "cpu":
+        overrides.append(f"env.num_envs={CPU_NUM_ENVS}")
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    if args.max_iterations is not None:
+        overrides.append(f"train.runner.max_iterations={args.max_iterations}")
+    files = [*TASKS.get(args.task).files(), *args.config]
+    return build(TaskConfig, files, [*overrides, *args.set])
+
+
+def run_dir_for(args: argparse.Namespace) -> Path:
+    """``logs/<task>/<run-name>``; with ``--resume`` and no name, the task's latest run."""
+    task_dir = Path(args.log_root) / args.task
+    if args.run_name:
+        return task_dir / args.run_name
+    if args.resume:
+        runs = sorted(p for p in task_dir.glob("*") if p.is_dir()) if task_dir.is_dir() else []
+        if not runs:
+            raise SystemExit(f"--resume: no runs of task '{args.task}' under {task_dir}")
+        return max(runs, key=lambda p: p.stat().st_mtime)
+    return task_dir / datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+
+
+def print_terms(cfg: TaskConfig) -> None:
+    """The active reward terms (key, weight) and randomisation terms (key, mode, range)."""
+    print("reward terms (key, weight):")
+    for name, params in cfg.rewards.items():
+        if params.weight != 0.0:
+            print(f"  {name:<26} {params.weight:>10g}")
+    print("randomisation terms (key, mode, range):")
+    for name, params in cfg.randomisation.items():
+        if params.enabled:
+            print(f"  {name:<26} {params.mode:<9} [{params.range[0]:g}, {params.range[1]:g}]")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Train (or ``--dry-run``) the task of ``args``; returns the exit code."""
+    from legged_thermal.config import ConfigError
+
+    device = args.device or default_device()
+    try:
+        cfg = resolve_config(args, device)
+    except (ConfigError, FileNotFoundError) as e:
+        print(f"train.py: error: {e}")
+        return 2
+    if args.dry_run:
+        print(to_toml(cfg))
+        print_terms(cfg)
+        return 0
+
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+    from legged_thermal.learning.checkpoint import load_checkpoint
+    from legged_thermal.learning.runner import latest_checkpoint, train
+    from legged_thermal.provenance import run_info
+    from legged_thermal.telemetry import McapWriter
+
+    run_dir = run_dir_for(args)
+    resume_from = Path(args.checkpoint) if args.checkpoint else None
+    if args.resume and resume_from is None:
+        resume_from = latest_checkpoint(run_dir)
+        if resume_from is None:
+            print(f"train.py: error: --resume: no checkpoint model_*.pt in {run_dir}")
+            return 2
+    if resume_from is not None:
+        load_checkpoint(resume_from)  # a clear error now for a missing or corrupt file, before the env
+        print(f"resuming from {resume_from}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.toml").write_text(to_toml(cfg))
+    info = run_info(device, cfg.seed, task=args.task, num_envs=cfg.env.num_envs, resumed_from=str(resume_from))
+    (run_dir / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
+
+    env = A1ThermalEnv(cfg, device=device)
+    print(f"task {args.task}: {env.num_envs} envs on {info['device_name']}, run folder {run_dir}")
+    with McapWriter(run_dir / "train.mcap", metadata={"run_info": json.dumps(info)}) as log:
+        train(
+            env,
+            cfg.train,
+            run_dir,
+            resume_from=resume_from,
+            export_spec=env.policy_spec(),
+            on_iteration=lambda it, scalars: log.log_scalars("/train/scalars", float(it), scalars),
+        )
+    print(f"done: checkpoints and exported/policy.pt in {run_dir}")
+    return 0

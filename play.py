@@ -1,0 +1,52 @@
+"""Replay a policy headless and record MCAP telemetry: ``python play.py`` plays the shipped policy.
+
+With no arguments: the shipped thermal-aware policy (resources/policies/a1_thermal/) walks for 60 s of
+simulated time at 1 m/s with a 3 kg payload; the MCAP file and a temperature plot are written under
+logs/play/. Arguments are parsed before anything heavy is imported. The work is done by
+:func:`legged_thermal.play.main`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from legged_thermal.envs.tasks import TASKS
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--policy", help="exported policy.pt (reads the policy.json beside it)")
+    source.add_argument("--checkpoint", help="training checkpoint model_*.pt (needs --task)")
+    parser.add_argument("--task", help=f"task of --checkpoint: {', '.join(TASKS.names())}")
+    parser.add_argument("--backend", choices=("newton", "mujoco"), default="newton",
+                        help="newton (batched, Warp) or mujoco (plain MuJoCo, one env, CPU: sim-to-sim)")
+    parser.add_argument("--num-envs", type=int, default=1, help="envs to simulate (default 1)")
+    parser.add_argument("--device", help="cuda or cpu (default: cuda when present)")
+    parser.add_argument("--seconds", type=float, default=60.0, help="simulated time [s] (default 60)")
+    parser.add_argument("--command", default="1.0,0.0,0.0", help="vx,vy,yaw_rate [m/s, m/s, rad/s]")
+    parser.add_argument("--payload", type=float, default=3.0, help="payload on the back [kg] (default 3)")
+    parser.add_argument("--ambient", type=float, default=25.0, help="ambient temperature [C] (default 25)")
+    parser.add_argument("--init-temp", type=float, default=35.0, help="initial motor temperature [C]")
+    parser.add_argument("--mcap", help="MCAP output file (default logs/play/<policy>_<time>.mcap)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    args = parser.parse_args(argv)
+    if args.checkpoint and not args.task:
+        parser.error("--checkpoint needs --task (the task the checkpoint was trained on)")
+    if args.task and args.task not in TASKS:
+        parser.error(TASKS.unknown_message(args.task))
+    try:
+        args.command = tuple(float(v) for v in args.command.split(","))
+        if len(args.command) != 3:
+            raise ValueError
+    except ValueError:
+        parser.error(f"--command {args.command!r}: expected three numbers vx,vy,yaw_rate")
+    return args
+
+
+if __name__ == "__main__":
+    arguments = parse_args()
+    from legged_thermal.play import main
+
+    sys.exit(main(arguments))

@@ -1,0 +1,36 @@
+"""Whole-body thermal model of the quadruped (paper section II) and its control barrier function.
+
+- :mod:`.params`: :class:`ThermalParams`, the validated network, and the TOML loader.
+- :mod:`.network`: :class:`ThermalNetwork`, the batched ZOH-discretised model used in the env.
+- :mod:`.cbf`: the barrier of the thermal reward and gamma_T from eq. 8 (torch only).
+- :mod:`.sysid`: least-squares identification of grouped parameters from traces.
+
+Names are loaded lazily, so importing the package (or ``--help`` of its CLI) does not import torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "ThermalEdge": "params",
+    "ThermalParams": "params",
+    "ThermalParamsError": "params",
+    "load_thermal_params": "params",
+    "ThermalNetwork": "network",
+    "state_space_matrices": "network",
+    "discretize_zoh": "network",
+    "CBFConfig": "cbf",
+    "cbf_barrier": "cbf",
+    "FitResult": "sysid",
+    "fit_thermal_params": "sysid",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,299 @@
+"""Batched whole-body thermal network, discretised exactly with a zero-order hold (paper eq. 3, 4).
+
+Continuous model for the n capacitive nodes (motors, then passive nodes), the boundary node being an
+input held at the ambient temperature:
+
+    C_i dT_i/dt = -sum_j (T_i - T_j) / R_ij + Q_i          (j over neighbours, ambient included)
+
+In state-space form dx/dt = F x + G u with x the n node temperatures [C] and the input
+u = [Q_1..Q_n [W], T_ambient [C]] (length n + 1). Over one step h with u held constant,
+x(k+1) = A x(k) + B u(k), A = expm(F h), B = int_0^h expm(F s) ds G (REFERENCE.md: the paper's eq. 4
+writes x(k+1) on both sides, a typo). A and B are computed once in float64 with the augmented-matrix
+exponential and stored on the device in the network's dtype.
+
+Motor heat: Q = joule_coeff * tau_rms^2 + driver_power + friction_torque * |joint speed| [W]; passive
+nodes get their constant power.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .cbf import CBFConfig, derive_gamma_T, zero_torque_rate_at_clip_max
+from .params import ThermalParams
+
+
+def state_space_matrices(params: ThermalParams) -> tuple[torch.Tensor, torch.Tensor]:
+    """Continuous-time matrices of the network, in float64 on the CPU.
+
+    Args:
+        params: The network.
+
+    Returns:
+        ``(F, G)``: F (n, n) [1/s] and G (n, n + 1), where the first n inputs are node heat [W] (so
+        that column block is diag(1/C) [K/J]) and the last input is the ambient temperature [C]
+        (that column is g_ambient / C [1/s]).
+    """
+    n = params.num_states
+    index = {name: i for i, name in enumerate(params.state_names)}
+    conductance = torch.zeros(n, n, dtype=torch.float64)  # weighted Laplacian incl. boundary [W/K]
+    to_boundary = torch.zeros(n, dtype=torch.float64)
+    for edge in params.edges:
+        g = 1.0 / edge.resistance
+        a, b = index.get(edge.node_a), index.get(edge.node_b)
+        for i, j in ((a, b), (b, a)):
+            if i is None:
+                continue
+            conductance[i, i] += g
+            if j is None:  # the other end is the boundary node
+                to_boundary[i] += g
+            else:
+                conductance[i, j] -= g
+    inv_c = 1.0 / torch.tensor(params.capacitances, dtype=torch.float64)
+    F = -inv_c[:, None] * conductance
+    G = torch.cat([torch.diag(inv_c), (inv_c * to_boundary)[:, None]], dim=1)
+    return F, G
+
+
+def discretize_zoh(F: torch.Tensor, G: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Exact zero-order-hold discretisation via the augmented matrix exponential.
+
+    Args:
+        F: State matrix (n, n) [1/s].
+        G: Input matrix (n, m).
+        dt: Step h [s].
+
+    Returns:
+        ``(A, B)``: A = expm(F h) (n, n) and B = int_0^h expm(F s) ds G (n, m), in F's dtype.
+    """
+    n, m = G.shape
+    augmented = torch.zeros(n + m, n + m, dtype=F.dtype)
+    augmented[:n, :n] = F * dt
+    augmented[:n, n:] = G * dt
+    exp = torch.linalg.matrix_exp(augmented)
+    return exp[:n, :n].clone(), exp[:n, n:].clone()
+
+
+def constant_heat(params: ThermalParams) -> torch.Tensor:
+    """Heat that does not depend on the motion, per state node (n,) [W], float64.
+
+    Motors get ``driver_power``, passive nodes their ``constant_power``.
+    """
+    passive = params.constant_power or (0.0,) * len(params.passive_names)
+    return torch.tensor((params.driver_power,) * params.num_motors + tuple(passive), dtype=torch.float64)
+
+
+def time_constants(params: ThermalParams) -> torch.Tensor:
+    """Time constants of the network's modes, -1/eigenvalue of F, sorted ascending [s] (float64)."""
+    F, _ = state_space_matrices(params)
+    eigenvalues = torch.linalg.eigvals(F).real  # real: F is similar to a symmetric matrix
+    return torch.sort(-1.0 / eigenvalues).values
+
+
+class ThermalNetwork:
+    """Temperatures of ``num_envs`` thermal networks, advanced one policy step at a time.
+
+    Buffers are allocated once and updated in place (``step`` does no host sync and no allocation), so
+    the step can be captured in a CUDA graph. The tensors returned by ``step`` are these buffers: clone
+    them to keep a value past the next step.
+
+    Attributes:
+        params: The network parameters.
+        dt: Step h [s].
+        motor_names: Motor node names (M,).
+        node_names: All node names (n + 1,): motors, passive nodes, boundary.
+        temperature: Node temperatures (N, n + 1) [C], the last column the ambient.
+        ambient: Ambient temperature per env (N,) [C], a view of ``temperature[:, -1]``.
+        dTdt: Motor temperature derivative after the last step or reset (N, M) [K/s].
+        cbf: Temperatures used for gamma_T.
+    """
+
+    def __init__(
+        self,
+        params: ThermalParams,
+        num_envs: int,
+        device: str | torch.device,
+        dt: float = 0.02,
+        *,
+        cbf: CBFConfig = CBFConfig(),  # noqa: B008 (frozen, so a shared default is safe)
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
+        """Build the discrete model and the buffers; every env starts at 25 C with 25 C ambient.
+
+        Args:
+            params: Network parameters.
+            num_envs: Number of envs N.
+            device: Device of the buffers.
+            dt: Step h [s] (the policy step).
+            cbf: Reference temperatures for gamma_T (eq. 8).
+            dtype: Dtype of the buffers and matrices (float32; float64 for tests).
+        """
+        self.params = params
+        self.dt = float(dt)
+        self.num_envs = num_envs
+        self.device = torch.device(device)
+        self.dtype = dtype
+        self.cbf = cbf
+        self.motor_names: tuple[str, ...] = params.motor_names
+        self.node_names: tuple[str, ...] = params.node_names
+        m, n = params.num_motors, params.num_states
+        self._num_motors, self._num_states = m, n
+
+        F, G = state_space_matrices(params)
+        A, B = discretize_zoh(F, G, self.dt)
+        q_const = constant_heat(params)
+        self._A64, self._B64 = A, B
+        self._gamma_rate = zero_torque_rate_at_clip_max(A, B, self.dt, m, q_const, cbf)
+        self._gamma_T = derive_gamma_T(self._gamma_rate, cbf)
+        steady = -torch.linalg.solve(F, G)  # x_ss = steady @ u
+
+        def dev(t: torch.Tensor) -> torch.Tensor:
+            return t.to(device=self.device, dtype=dtype).contiguous()
+
+        # x(k+1) = x + (A - I) x + B_m q + B_c + b_amb T_amb; (A - I) keeps float32 precision near I.
+        self._A_minus_I_T = dev((A - torch.eye(n, dtype=torch.float64)).T)
+        self._B_motor_T = dev(B[:, :m].T)
+        self._B_const = dev(B[:, :n] @ q_const)
+        self._B_ambient = dev(B[:, n])
+        # dT/dt of the motors: F_m x + q / C_m + g_c + g_amb T_amb.
+        self._F_motor_T = dev(F[:m].T)
+        self._inv_C_motor = dev(G[:m, :m].diagonal())
+        self._G_const = dev(G[:m, :n] @ q_const)
+        self._G_ambient = dev(G[:m, n])
+        self._steady_motor_T = dev(steady[:, :m].T)
+        self._steady_const = dev(steady[:, :n] @ q_const)
+        self._steady_ambient = dev(steady[:, n])
+
+        self.temperature = torch.full((num_envs, n + 1), 25.0, device=self.device, dtype=dtype)
+        self.ambient = self.temperature[:, n]
+        self.dTdt = torch.zeros(num_envs, m, device=self.device, dtype=dtype)
+        self._motor_heat = torch.zeros(num_envs, m, device=self.device, dtype=dtype)
+        self._abs_speed = torch.zeros(num_envs, m, device=self.device, dtype=dtype)
+        self._increment = torch.zeros(num_envs, n, device=self.device, dtype=dtype)
+        self._update_derivative()  # zero-torque derivative of the initial state
+
+    # ----------------------------------------------------------------------------------------------
+
+    @property
+    def motor_temperature(self) -> torch.Tensor:
+        """Motor temperatures (N, M) [C], a view of ``temperature``."""
+        return self.temperature[:, : self._num_motors]
+
+    @property
+    def gamma_T(self) -> float:
+        """Barrier rate from eq. 8 with this network's A(h) and B(h) [1/min] (see :class:`CBFConfig`)."""
+        return self._gamma_T
+
+    @property
+    def cbf_reference_rate(self) -> torch.Tensor:
+        """dT0/dt per motor in the eq. 8 reference state (M,) [K/min], float64 on the CPU."""
+        return self._gamma_rate.clone()
+
+    def matrices(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The discrete ``(A, B)`` of this network's step, float64 on the CPU (see :func:`discretize_zoh`)."""
+        return self._A64.clone(), self._B64.clone()
+
+    # ----------------------------------------------------------------------------------------------
+
+    def reset(
+        self,
+        env_ids: torch.Tensor,
+        motor_temperature: torch.Tensor,
+        ambient: torch.Tensor,
+        pc_temperature: torch.Tensor | None = None,
+    ) -> None:
+        """Set the temperatures of some envs.
+
+        The passive nodes (the PC) default to the mean initial motor temperature of the env: the robot
+        is assumed to have been on long enough for the trunk to share the motors' temperature. ``dTdt``
+        of the reset envs becomes the derivative at zero torque and zero joint speed.
+
+        Args:
+            env_ids: Indices of the envs to reset (n,), long.
+            motor_temperature: Initial motor temperatures (n, M), or (n,) for all motors alike [C].
+            ambient: Ambient temperature (n,) [C].
+            pc_temperature: Initial passive-node temperatures (n,) or (n, P) [C]; None: see above.
+        """
+        m, n = self._num_motors, self._num_states
+        count = env_ids.shape[0]
+        motor = motor_temperature.to(self.temperature)
+        if motor.dim() == 1:
+            motor = motor[:, None].expand(count, m)
+        if pc_temperature is None:
+            passive = motor.mean(dim=1, keepdim=True).expand(count, n - m)
+        else:
+            passive = pc_temperature.to(self.temperature)
+            passive = passive[:, None].expand(count, n - m) if passive.dim() == 1 else passive
+        values = torch.cat([motor, passive, ambient.to(self.temperature)[:, None]], dim=1)
+        self.temperature[env_ids] = values
+        x = values[:, :n]
+        derivative = torch.addmm(self._G_const, x, self._F_motor_T)
+        derivative.addr_(values[:, n], self._G_ambient)
+        self.dTdt[env_ids] = derivative
+
+    def step(self, tau_rms: torch.Tensor, joint_speed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Advance all envs by one step h with the input held constant over it.
+
+        Args:
+            tau_rms: RMS motor torque over the step (N, M) [N m] (paper eq. 6).
+            joint_speed: Joint speed (N, M) [rad/s], for the friction heat.
+
+        Returns:
+            ``(motor_temperature, dTdt)``: motor temperatures (N, M) [C] after the step, and the
+            continuous derivative (N, M) [K/s] at the new state with this step's input. Both are the
+            network's buffers (overwritten by the next step).
+        """
+        q = self._motor_heat  # motion-dependent motor heat [W]; the driver heat is in the constants
+        torch.mul(tau_rms, tau_rms, out=q)
+        q.mul_(self.params.joule_coeff)
+        torch.abs(joint_speed, out=self._abs_speed)
+        q.add_(self._abs_speed, alpha=self.params.friction_torque)
+
+        x = self.temperature[:, : self._num_states]
+        increment = self._increment
+        torch.addmm(self._B_const, x, self._A_minus_I_T, out=increment)
+        increment.addmm_(q, self._B_motor_T)
+        increment.addr_(self.ambient, self._B_ambient)
+        x.add_(increment)
+        self._update_derivative(q)
+        return self.motor_temperature, self.dTdt
+
+    def _update_derivative(self, motor_heat: torch.Tensor | None = None) -> None:
+        x = self.temperature[:, : self._num_states]
+        torch.addmm(self._G_const, x, self._F_motor_T, out=self.dTdt)
+        if motor_heat is not None:
+            self.dTdt.addcmul_(motor_heat, self._inv_C_motor)
+        self.dTdt.addr_(self.ambient, self._G_ambient)
+
+    # ----------------------------------------------------------------------------------------------
+
+    def overheat(self, threshold_C: float = 60.0) -> torch.Tensor:
+        """Motors at or above the threshold (N, M), bool."""
+        return self.motor_temperature >= threshold_C
+
+    def steady_state(
+        self,
+        tau_rms: torch.Tensor,
+        joint_speed: torch.Tensor,
+        ambient: torch.Tensor | float,
+    ) -> torch.Tensor:
+        """Temperatures reached under a constant input (not a buffer; allocates).
+
+        Args:
+            tau_rms: RMS motor torque (..., M) [N m].
+            joint_speed: Joint speed (..., M) [rad/s].
+            ambient: Ambient temperature (...,) or a number [C].
+
+        Returns:
+            Node temperatures (..., n + 1) [C], the last entry the ambient.
+        """
+        tau = torch.as_tensor(tau_rms, device=self.device, dtype=self.dtype)
+        speed = torch.as_tensor(joint_speed, device=self.device, dtype=self.dtype)
+        heat = self.params.joule_coeff * tau.square() + self.params.friction_torque * speed.abs()
+        amb = torch.as_tensor(ambient, device=self.device, dtype=self.dtype)
+        amb = amb.expand(heat.shape[:-1])
+        x = heat @ self._steady_motor_T + self._steady_const + amb[..., None] * self._steady_ambient
+        return torch.cat([x, amb[..., None]], dim=-1)
+
+
+__all__ = ["ThermalNetwork", "constant_heat", "discretize_zoh", "state_space_matrices", "time_constants"]

@@ -1,0 +1,42 @@
+"""Train a locomotion policy: ``python train.py --task a1_thermal``.
+
+Arguments are parsed before anything heavy is imported, so ``--help`` and a misspelled task answer at once.
+The work is done by :func:`legged_thermal.train.main`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from legged_thermal.envs.tasks import TASKS
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", required=True, help=f"registered task: {', '.join(TASKS.names())}")
+    parser.add_argument("--num-envs", type=int, help="parallel envs (default: the task's, 64 on cpu)")
+    parser.add_argument("--max-iterations", type=int, help="PPO iterations of this run (total, on resume)")
+    parser.add_argument("--device", help="cuda, cuda:N or cpu (default: cuda when present, else cpu)")
+    parser.add_argument("--seed", type=int, help="random seed (default: the task's)")
+    parser.add_argument("--run-name", help="run folder name under logs/<task>/ (default: date and time)")
+    parser.add_argument("--resume", action="store_true", help="continue the latest checkpoint of --run-name")
+    parser.add_argument("--checkpoint", help="resume from or start with this checkpoint file")
+    parser.add_argument("--config", action="append", default=[], help="extra TOML file layered over the task")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="config override, VALUE as TOML"
+    )
+    parser.add_argument("--log-root", default="logs", help="root of run folders (default: logs)")
+    parser.add_argument("--dry-run", action="store_true", help="print the resolved config and terms, then exit")
+    parser.add_argument("--export-only", action="store_true", help="export --checkpoint's policy and exit")
+    args = parser.parse_args(argv)
+    if args.task not in TASKS:
+        parser.error(TASKS.unknown_message(args.task))
+    return args
+
+
+if __name__ == "__main__":
+    arguments = parse_args()
+    from legged_thermal.train import main
+
+    sys.exit(main(arguments))
