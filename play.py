@@ -15,13 +15,19 @@ from legged_thermal.envs.tasks import TASKS
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--policy", help="exported policy.pt (reads the policy.json beside it)")
     source.add_argument("--checkpoint", help="training checkpoint model_*.pt (needs --task)")
     parser.add_argument("--task", help=f"task of --checkpoint: {', '.join(TASKS.names())}")
-    parser.add_argument("--backend", choices=("newton", "mujoco"), default="newton",
-                        help="newton (batched, Warp) or mujoco (plain MuJoCo, one env, CPU: sim-to-sim)")
+    parser.add_argument(
+        "--backend",
+        choices=("newton", "mujoco"),
+        default="newton",
+        help="newton (batched, Warp) or mujoco (plain MuJoCo, one env, CPU: sim-to-sim)",
+    )
     parser.add_argument("--num-envs", type=int, default=1, help="envs to simulate (default 1)")
     parser.add_argument("--device", help="cuda or cpu (default: cuda when present)")
     parser.add_argument("--seconds", type=float, default=60.0, help="simulated time [s] (default 60)")

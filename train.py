@@ -13,7 +13,9 @@ from legged_thermal.envs.tasks import TASKS
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--task", required=True, help=f"registered task: {', '.join(TASKS.names())}")
     parser.add_argument("--num-envs", type=int, help="parallel envs (default: the task's, 64 on cpu)")
     parser.add_argument("--max-iterations", type=int, help="PPO iterations of this run (total, on resume)")
@@ -27,7 +29,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--set", action="append", default=[], metavar="KEY=VALUE", help="config override, VALUE as TOML"
     )
     parser.add_argument("--log-root", default="logs", help="root of run folders (default: logs)")
-    parser.add_argument("--dry-run", action="store_true", help="print the resolved config and terms, then exit")
+    parser.add_argument(
+        "--dry-run", action="store_true", help="print the resolved config and terms, then exit"
+    )
     parser.add_argument("--export-only", action="store_true", help="export --checkpoint's policy and exit")
     args = parser.parse_args(argv)
     if args.task not in TASKS:

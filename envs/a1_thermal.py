@@ -20,14 +20,14 @@ import math
 from typing import Any
 
 import torch
-from rsl_rl.env import VecEnv
-from tensordict import TensorDict
-
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.randomisation import RandomisationManager
 from legged_thermal.rewards import RewardManager, StepData
-from legged_thermal.sim import A1Sim, quat_rotate_inverse
 from legged_thermal.thermal import ThermalNetwork, load_thermal_params
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from legged_thermal.sim import A1Sim, quat_rotate_inverse
 
 FRAME_DIM = 57
 CRITIC_DIM = FRAME_DIM + 6
@@ -45,6 +45,19 @@ def frame_layout(joint_names: list[str]) -> list[tuple[str, int]]:
     ]
 
 
+def make_sim(backend: str, cfg: TaskConfig, num_envs: int, device: str) -> A1Sim:
+    """The simulator of ``backend``: ``newton`` or ``mujoco`` (one env, CPU)."""
+    if backend == "newton":
+        return A1Sim(cfg.sim, num_envs, device, seed=cfg.seed)
+    if backend == "mujoco":
+        from legged_thermal.mujoco_backend import MujocoA1Sim
+
+        if num_envs != 1:
+            raise ValueError(f"the mujoco backend simulates one env, got num_envs={num_envs}")
+        return MujocoA1Sim(cfg.sim)  # type: ignore[return-value]
+    raise ValueError(f"unknown backend '{backend}'; expected 'newton' or 'mujoco'")
+
+
 class A1ThermalEnv(VecEnv):
     """Batched A1 robots with a whole-body thermal network; see the module docstring.
 
@@ -52,14 +65,18 @@ class A1ThermalEnv(VecEnv):
         cfg: the resolved task config.
         device: ``cuda``, ``cuda:N`` or ``cpu``.
         num_envs: overrides ``cfg.env.num_envs``.
+        backend: ``newton`` (batched, Warp) or ``mujoco`` (plain MuJoCo on the CPU, one env, no action
+            delay: the sim-to-sim check).
     """
 
-    def __init__(self, cfg: TaskConfig, *, device: str, num_envs: int | None = None) -> None:
+    def __init__(
+        self, cfg: TaskConfig, *, device: str, num_envs: int | None = None, backend: str = "newton"
+    ) -> None:
         self.cfg = cfg
         env_cfg = cfg.env
         self.num_envs = num_envs or env_cfg.num_envs
         self.num_actions = 12
-        self.sim = A1Sim(cfg.sim, self.num_envs, device, seed=cfg.seed)
+        self.sim = make_sim(backend, cfg, self.num_envs, device)
         self.device = self.sim.device
         self.dt = cfg.sim.sim_dt * cfg.sim.decimation
         self.max_episode_length = math.ceil(env_cfg.episode_length_s / self.dt)
@@ -81,6 +98,7 @@ class A1ThermalEnv(VecEnv):
         self.default_joint_pos = self.sim.default_joint_pos.to(dev)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.actions = torch.zeros(n, 12, device=dev)
+        self.joint_targets = self.default_joint_pos.repeat(n, 1)
         self.prev_actions = torch.zeros(n, 12, device=dev)
         self.prev_prev_actions = torch.zeros(n, 12, device=dev)
         self.last_joint_vel = torch.zeros(n, 12, device=dev)
@@ -93,10 +111,8 @@ class A1ThermalEnv(VecEnv):
         self.com_offset = torch.zeros(n, 3, device=dev)
         self.external_force = torch.zeros(n, 3, device=dev)
         self.reset_joint_pos = self.default_joint_pos.repeat(n, 1)
-        self.reset_motor_temperature = torch.full((n, 12), 35.0, device=dev)
-        self.reset_ambient = torch.full((n,), 25.0, device=dev)
-        self.nominal_reset_temperature = 35.0
-        self.nominal_ambient = 25.0
+        self.reset_motor_temperature = torch.full((n, 12), env_cfg.thermal.initial_temperature, device=dev)
+        self.reset_ambient = torch.full((n,), env_cfg.thermal.ambient, device=dev)
 
         self._scales = self._frame_scales()
         self._noise = self._frame_noise()
@@ -121,7 +137,8 @@ class A1ThermalEnv(VecEnv):
         self.prev_prev_actions.copy_(self.prev_actions)
         self.prev_actions.copy_(self.actions)
         self.actions.copy_(torch.clamp(actions, -env_cfg.action_clip, env_cfg.action_clip))
-        self.sim.step(self.default_joint_pos + env_cfg.action_scale * self.actions)
+        self.joint_targets = self.default_joint_pos + env_cfg.action_scale * self.actions
+        self.sim.step(self.joint_targets)
         temperature, dTdt = self.thermal.step(self.sim.torque_rms, torch.abs(self.sim.joint_vel))
         self._update_reported_temperature(temperature)
         self.episode_length_buf += 1
@@ -158,8 +175,8 @@ class A1ThermalEnv(VecEnv):
         log = self.reward_manager.reset(env_ids, self.cfg.env.episode_length_s)
         log["episode/length_s"] = self.episode_length_buf[env_ids].float().mean() * self.dt
         self.reset_joint_pos[env_ids] = self.default_joint_pos
-        self.reset_motor_temperature[env_ids] = self.nominal_reset_temperature
-        self.reset_ambient[env_ids] = self.nominal_ambient
+        self.reset_motor_temperature[env_ids] = self.cfg.env.thermal.initial_temperature
+        self.reset_ambient[env_ids] = self.cfg.env.thermal.ambient
         self.randomisation.apply("reset", self, env_ids)
         lo, hi = self.sim.joint_limits[:, 0], self.sim.joint_limits[:, 1]
         joint_pos = torch.clamp(self.reset_joint_pos[env_ids], lo, hi)
@@ -313,6 +330,30 @@ class A1ThermalEnv(VecEnv):
             dim=1,
         )
 
+    # ----------------------------------------------------------------------------------------- telemetry
+
+    def snapshot(self) -> dict[str, Any]:
+        """The current state of every env for :class:`legged_thermal.telemetry.RobotTelemetry`."""
+        sim = self.sim
+        return {
+            "joint_pos": sim.joint_pos,
+            "joint_vel": sim.joint_vel,
+            "joint_torque": sim.joint_torque,
+            "joint_target": self.joint_targets,
+            "motor_temperature": self.thermal.motor_temperature,
+            "motor_dTdt_K_per_min": self.thermal.dTdt * 60.0,
+            "overheat": self.thermal.overheat(self.t_max),
+            "base_pos": sim.base_pos,
+            "base_quat_xyzw": sim.base_quat,
+            "base_lin_vel_b": sim.base_lin_vel_b,
+            "base_ang_vel_b": sim.base_ang_vel_b,
+            "command": self.commands,
+            "foot_contact_force": sim.foot_contact_force,
+            "body_pos_w": sim.body_pos_w,
+            "body_quat_xyzw": sim.body_quat_w,
+            "reward_terms": dict(self.reward_manager.last_values),
+        }
+
     # -------------------------------------------------------------------------------------------- export
 
     def policy_spec(self) -> dict[str, Any]:
@@ -331,7 +372,9 @@ class A1ThermalEnv(VecEnv):
             "history_order": "newest_first",
             "num_actions": self.num_actions,
             "obs_names": names,
-            "obs_layout": [{"name": block, "size": size} for block, size in frame_layout(self.sim.joint_names)],
+            "obs_layout": [
+                {"name": block, "size": size} for block, size in frame_layout(self.sim.joint_names)
+            ],
             "obs_offset": offset.tolist(),
             "obs_scale": scale.tolist(),
             "command_units": ["m/s", "m/s", "rad/s"],

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from legged_thermal.envs.randomisation import RANDOMISATION_TERMS, RandomisationParams
 from legged_thermal.learning.runner import TrainConfig
 from legged_thermal.rewards import REWARD_TERMS, RewardParams
+
 from legged_thermal.sim import SimConfig
 
 
@@ -90,6 +91,10 @@ class ThermalEnvConfig:
     """Override of the Joule coefficient k [W/Nm^2]; 0 keeps the file's (calibrated) value."""
     t_max: float = 60.0
     """Protection temperature T_max [C]: logged, observed relative to, and used by evaluations."""
+    initial_temperature: float = 35.0
+    """Motor (and PC) temperature at reset when ``initial_motor_temperature`` is disabled [C]."""
+    ambient: float = 25.0
+    """Ambient temperature when ``ambient_temperature`` is disabled [C]."""
 
 
 @dataclass(frozen=True)

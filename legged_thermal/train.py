@@ -95,7 +95,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"resuming from {resume_from}")
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.toml").write_text(to_toml(cfg))
-    info = run_info(device, cfg.seed, task=args.task, num_envs=cfg.env.num_envs, resumed_from=str(resume_from))
+    info = run_info(
+        device, cfg.seed, task=args.task, num_envs=cfg.env.num_envs, resumed_from=str(resume_from)
+    )
     (run_dir / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
 
     env = A1ThermalEnv(cfg, device=device)

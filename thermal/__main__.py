@@ -18,7 +18,7 @@ THIGH_SHARE, HIP_SHARE = 0.6, 0.3
 START_TEMPERATURE = 35.0  # [C] all motors and the PC
 AMBIENT = 25.0  # [C]
 HORIZON = 7200.0  # [s] "never" beyond this
-REPORT_STEP = 0.5  # [s] step of the heating simulation (the ZOH is exact at any step)
+REPORT_STEP = 1.0  # [s] step of the heating simulation (the ZOH is exact at any step)
 
 
 def build_report(params_path: str | None = None) -> dict[str, Any]:
@@ -37,9 +37,11 @@ def build_report(params_path: str | None = None) -> dict[str, Any]:
         "joule_coeff": params.joule_coeff,
         "gamma_T": network.gamma_T,
         "gamma_T_reference": dataclasses.asdict(network.cbf),
-        "cbf_reference_rate_K_per_min": dict(zip(params.motor_names, network.cbf_reference_rate.tolist())),
+        "cbf_reference_rate_K_per_min": dict(
+            zip(params.motor_names, network.cbf_reference_rate.tolist(), strict=True)
+        ),
         "time_constants_s": time_constants(params).tolist(),
-        "rest_temperatures_C": dict(zip(params.node_names, rest.tolist())),
+        "rest_temperatures_C": dict(zip(params.node_names, rest.tolist(), strict=True)),
         "minutes_to_tmax": _minutes_to_tmax(params, network.cbf.t_max),
     }
 
@@ -53,24 +55,28 @@ def _minutes_to_tmax(params: Any, t_max: float) -> dict[str, float | None]:
     share = {"hip": HIP_SHARE, "thigh": THIGH_SHARE, "calf": 1.0}
     kinds = params.node_kinds
     weights = torch.tensor([share.get(kinds[name], 1.0) for name in params.motor_names], dtype=torch.float64)
-    calves = [i for i, name in enumerate(params.motor_names) if kinds[name] == "calf"] or list(range(params.num_motors))
+    calves = [i for i, name in enumerate(params.motor_names) if kinds[name] == "calf"]
+    calves = calves or list(range(params.num_motors))  # a network without calf motors: all motors
     count = len(CALF_TORQUES)
     network = ThermalNetwork(params, count, "cpu", dt=REPORT_STEP, dtype=torch.float64)
     network.reset(torch.arange(count), torch.full((count,), START_TEMPERATURE), torch.full((count,), AMBIENT))
     tau = torch.tensor(CALF_TORQUES, dtype=torch.float64)[:, None] * weights
     speed = torch.zeros_like(tau)
-    reached: list[float | None] = [None] * count
-    previous = network.motor_temperature[:, calves].max(dim=1).values.clone()
-    for k in range(1, int(HORIZON / REPORT_STEP) + 1):
+    steps = round(HORIZON / REPORT_STEP)
+    hottest_calf = torch.empty(steps + 1, count, dtype=torch.float64)  # [C] per step and scenario
+    hottest_calf[0] = network.motor_temperature[:, calves].amax(dim=1)
+    for k in range(1, steps + 1):
         network.step(tau, speed)
-        current = network.motor_temperature[:, calves].max(dim=1).values
-        for i in range(count):
-            if reached[i] is None and current[i] >= t_max:  # interpolate inside the step
-                fraction = (t_max - previous[i]) / (current[i] - previous[i])
-                reached[i] = float((k - 1 + fraction) * REPORT_STEP / 60.0)
-        if all(r is not None for r in reached):
-            break
-        previous.copy_(current)
+        hottest_calf[k] = network.motor_temperature[:, calves].amax(dim=1)
+    reached: list[float | None] = []
+    for trace in hottest_calf.T:
+        above = torch.nonzero(trace >= t_max)
+        if len(above) == 0 or int(above[0]) == 0:
+            reached.append(None if len(above) == 0 else 0.0)
+            continue
+        k = int(above[0])  # first sample at or above t_max: interpolate inside the step before it
+        fraction = float((t_max - trace[k - 1]) / (trace[k] - trace[k - 1]))
+        reached.append((k - 1 + fraction) * REPORT_STEP / 60.0)
     return {f"{t:g}": r for t, r in zip(CALF_TORQUES, reached, strict=True)}
 
 
@@ -87,7 +93,10 @@ def _print_report(report: dict[str, Any]) -> None:
     print(f"rest temperatures at zero torque, ambient {AMBIENT} C:")
     for name, value in report["rest_temperatures_C"].items():
         print(f"  {name:10s} {value:6.2f} C")
-    print(f"minutes until a calf motor reaches T_max from {START_TEMPERATURE} C (thigh {THIGH_SHARE}x, hip {HIP_SHARE}x):")
+    print(
+        f"minutes until a calf motor reaches T_max from {START_TEMPERATURE} C "
+        f"(thigh {THIGH_SHARE}x, hip {HIP_SHARE}x the calf torque, zero joint speed):"
+    )
     for torque, minutes in report["minutes_to_tmax"].items():
         text = f"{minutes:.2f} min" if minutes is not None else f"not within {HORIZON / 60:.0f} min"
         print(f"  calf {torque:>3s} N m: {text}")
@@ -95,7 +104,9 @@ def _print_report(report: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(prog="python -m legged_thermal.thermal", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m legged_thermal.thermal", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--params", default=None, help="thermal TOML file (default: the packaged A1 file)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON on the last line")
     args = parser.parse_args(argv)

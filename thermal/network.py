@@ -144,7 +144,10 @@ class ThermalNetwork:
         q_const = constant_heat(params)
         self._A64, self._B64 = A, B
         self._gamma_rate = zero_torque_rate_at_clip_max(A, B, self.dt, m, q_const, cbf)
-        self._gamma_T = derive_gamma_T(self._gamma_rate, cbf)
+        try:
+            self._gamma_T: float | ValueError = derive_gamma_T(self._gamma_rate, cbf)
+        except ValueError as error:  # a network that does not cool: only gamma_T is undefined
+            self._gamma_T = error
         steady = -torch.linalg.solve(F, G)  # x_ss = steady @ u
 
         def dev(t: torch.Tensor) -> torch.Tensor:
@@ -170,6 +173,10 @@ class ThermalNetwork:
         self._motor_heat = torch.zeros(num_envs, m, device=self.device, dtype=dtype)
         self._abs_speed = torch.zeros(num_envs, m, device=self.device, dtype=dtype)
         self._increment = torch.zeros(num_envs, n, device=self.device, dtype=dtype)
+        self._sum = torch.zeros(num_envs, n, device=self.device, dtype=dtype)
+        # Rounding error of the last state update (Kahan summation): the per-step increment is ~1e-5 of
+        # the temperature, so plain float32 addition would drift by ~0.01 K over minutes.
+        self._compensation = torch.zeros(num_envs, n, device=self.device, dtype=dtype)
         self._update_derivative()  # zero-torque derivative of the initial state
 
     # ----------------------------------------------------------------------------------------------
@@ -181,7 +188,13 @@ class ThermalNetwork:
 
     @property
     def gamma_T(self) -> float:
-        """Barrier rate from eq. 8 with this network's A(h) and B(h) [1/min] (see :class:`CBFConfig`)."""
+        """Barrier rate from eq. 8 with this network's A(h) and B(h) [1/min] (see :class:`CBFConfig`).
+
+        Raises:
+            ValueError: If a motor does not cool in the eq. 8 reference state.
+        """
+        if isinstance(self._gamma_T, ValueError):
+            raise self._gamma_T
         return self._gamma_T
 
     @property
@@ -226,6 +239,7 @@ class ThermalNetwork:
             passive = passive[:, None].expand(count, n - m) if passive.dim() == 1 else passive
         values = torch.cat([motor, passive, ambient.to(self.temperature)[:, None]], dim=1)
         self.temperature[env_ids] = values
+        self._compensation[env_ids] = 0.0
         x = values[:, :n]
         derivative = torch.addmm(self._G_const, x, self._F_motor_T)
         derivative.addr_(values[:, n], self._G_ambient)
@@ -254,7 +268,11 @@ class ThermalNetwork:
         torch.addmm(self._B_const, x, self._A_minus_I_T, out=increment)
         increment.addmm_(q, self._B_motor_T)
         increment.addr_(self.ambient, self._B_ambient)
-        x.add_(increment)
+        increment.sub_(self._compensation)
+        torch.add(x, increment, out=self._sum)
+        torch.sub(self._sum, x, out=self._compensation)
+        self._compensation.sub_(increment)
+        x.copy_(self._sum)
         self._update_derivative(q)
         return self.motor_temperature, self.dTdt
 

@@ -240,7 +240,10 @@ class ThermalParams:
             ("joule_coeff", self.joule_coeff),
             ("driver_power", self.driver_power),
             ("friction_torque", self.friction_torque),
-            *((f"constant power of {n!r}", p) for n, p in zip(self.passive_names, self.constant_power)),
+            *(
+                (f"constant power of {n!r}", p)
+                for n, p in zip(self.passive_names, self.constant_power, strict=False)
+            ),
         ):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ThermalParamsError(f"{label} must be finite and >= 0, got {value}")
@@ -260,7 +263,9 @@ class ThermalParams:
                 raise ThermalParamsError(f"edge {edge.name!r} is given twice")
             pairs.add(pair)
             if not (math.isfinite(edge.resistance) and edge.resistance > 0.0):
-                raise ThermalParamsError(f"resistance of edge {edge.name!r} must be > 0 [K/W], got {edge.resistance}")
+                raise ThermalParamsError(
+                    f"resistance of edge {edge.name!r} must be > 0 [K/W], got {edge.resistance}"
+                )
             neighbours[edge.node_a].add(edge.node_b)
             neighbours[edge.node_b].add(edge.node_a)
 

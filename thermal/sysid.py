@@ -110,7 +110,9 @@ def parameter_groups(params: ThermalParams, fit: Sequence[str] = FIT_GROUPS) -> 
     return groups
 
 
-def scaled_params(params: ThermalParams, groups: dict[str, list[int]], scales: Sequence[float]) -> ThermalParams:
+def scaled_params(
+    params: ThermalParams, groups: dict[str, list[int]], scales: Sequence[float]
+) -> ThermalParams:
     """``params`` with each group's values multiplied by its scale (groups from :func:`parameter_groups`)."""
     joule = params.joule_coeff
     resistances = [edge.resistance for edge in params.edges]
@@ -171,7 +173,9 @@ def fit_thermal_params(
         if array.shape != (len(times), m):
             raise ValueError(f"{label} must have shape {(len(times), m)}, got {array.shape}")
     dt = float(intervals[0])
-    passive0 = float(measured[0].mean()) if passive_initial_temperature is None else passive_initial_temperature
+    passive0 = passive_initial_temperature
+    if passive0 is None:
+        passive0 = float(measured[0].mean())
     x0 = np.concatenate([measured[0], np.full(initial.num_states - m, passive0)])
 
     groups = parameter_groups(initial, fit)
@@ -193,7 +197,9 @@ def fit_thermal_params(
         params=params,
         scales={name: float(s) for name, s in zip(groups, scales, strict=True)},
         rmse=float(np.sqrt(np.mean(error**2))),
-        motor_rmse={name: float(np.sqrt(np.mean(error[:, i] ** 2))) for i, name in enumerate(initial.motor_names)},
+        motor_rmse={
+            name: float(np.sqrt(np.mean(error[:, i] ** 2))) for i, name in enumerate(initial.motor_names)
+        },
         predicted=predicted,
         success=bool(solution.success),
         message=str(solution.message),

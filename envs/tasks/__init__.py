@@ -42,5 +42,7 @@ def register_task(name: str, description: str, extends: str = "") -> TaskSpec:
 
 register_task("a1_thermal", "A1, thermal-aware: CBF motor-temperature reward on (the paper's method)")
 register_task(
-    "a1_baseline", "A1, baseline: a1_thermal with the CBF reward weight 0 (the paper's baseline)", "a1_thermal"
+    "a1_baseline",
+    "A1, baseline: a1_thermal with the CBF reward weight 0 (the paper's baseline)",
+    "a1_thermal",
 )

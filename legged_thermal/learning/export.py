@@ -1,0 +1,150 @@
+"""Export of a trained actor (encoder included) to TorchScript and ONNX, with its ``policy.json`` spec.
+
+Files written by :func:`export_policy` into ``out_dir``:
+
+- ``policy.pt``: TorchScript, ``forward(obs_history (B, H*F)) -> actions (B, 12)``, the deterministic mean; the
+  history is the raw ``policy`` observation (newest frame first); normalisation, when enabled, is inside. An
+  HIO export also has ``estimate_velocity(obs_history) -> (B, 3)`` [m/s].
+- ``policy.json``: the environment's ``policy_spec()`` plus ``format_version``, ``obs_dim``, ``has_encoder``.
+- ``policy.onnx``: the same function (input ``obs_history``, output ``actions``), only if ``onnx`` is installed.
+
+rsl-rl's own ``export_policy_to_jit`` copies only ``MLPModel``'s MLP; :class:`HIOActor` overrides ``as_jit`` so
+that it also keeps the encoder, but use this module to get the spec file and the checks.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch
+from rsl_rl.models import MLPModel
+
+from legged_thermal.learning.checkpoint import SpecMismatchError, atomic_write, spec_differences, to_json_value
+from legged_thermal.learning.models import HIOActor
+
+POLICY_FORMAT_VERSION = 1
+"""Version of the exported policy format (``policy.json`` and the module's signature)."""
+
+REQUIRED_SPEC_KEYS = ("obs_frame_dim", "history_length", "num_actions", "obs_names")
+"""Keys that every spec passed to :func:`export_policy` must have."""
+
+
+def export_policy(actor_model: MLPModel, spec: dict[str, Any], out_dir: str | os.PathLike) -> Path:
+    """Write ``policy.pt``, ``policy.json`` and (if onnx is importable) ``policy.onnx`` to ``out_dir``.
+
+    Args:
+        actor_model: The trained actor (:class:`HIOActor`, or a plain ``MLPModel`` on the ``policy`` history).
+        spec: The environment's ``policy_spec()``: JSON-able, with at least :data:`REQUIRED_SPEC_KEYS`.
+        out_dir: Output directory (created).
+
+    Returns:
+        Path of ``policy.pt``.
+
+    Raises:
+        ValueError: The spec lacks a required key or does not match the actor's input/output sizes.
+    """
+    missing = [key for key in REQUIRED_SPEC_KEYS if key not in spec]
+    if missing:
+        raise ValueError(f"The policy spec lacks {missing}; it has {sorted(spec)}.")
+    obs_dim = int(spec["obs_frame_dim"]) * int(spec["history_length"])
+    if actor_model.obs_dim != obs_dim:
+        raise ValueError(
+            f"The actor reads {actor_model.obs_dim} inputs but the spec describes history_length "
+            f"{spec['history_length']} x obs_frame_dim {spec['obs_frame_dim']} = {obs_dim}."
+        )
+    if isinstance(actor_model, HIOActor) and (
+        actor_model.frame_dim != spec["obs_frame_dim"] or actor_model.history_length != spec["history_length"]
+    ):
+        raise ValueError(
+            f"The HIO actor was built for frame_dim {actor_model.frame_dim}, history_length "
+            f"{actor_model.history_length}; the spec says {spec['obs_frame_dim']}, {spec['history_length']}."
+        )
+
+    out_dir = Path(out_dir)
+    module = actor_model.as_jit().to("cpu").eval()
+    num_actions = module(torch.zeros(1, obs_dim)).shape[-1]
+    if num_actions != spec["num_actions"]:
+        raise ValueError(f"The actor outputs {num_actions} actions; the spec says {spec['num_actions']}.")
+
+    scripted = torch.jit.script(module)
+    policy_path = atomic_write(out_dir / "policy.pt", lambda f: torch.jit.save(scripted, f))
+    document = {
+        **to_json_value(spec),
+        "format_version": POLICY_FORMAT_VERSION,
+        "obs_dim": obs_dim,
+        "has_encoder": isinstance(actor_model, HIOActor),
+    }
+    text = json.dumps(document, indent=2, sort_keys=True) + "\n"
+    atomic_write(out_dir / "policy.json", lambda f: f.write(text.encode()))
+    if importlib.util.find_spec("onnx") is not None:
+        _export_onnx(actor_model, obs_dim, out_dir / "policy.onnx")
+    return policy_path
+
+
+def load_exported_policy(
+    path: str | os.PathLike, expected_spec: dict[str, Any] | None = None
+) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
+    """Load ``policy.pt`` and its ``policy.json``, checking the spec against the environment's.
+
+    Args:
+        path: ``policy.pt`` or the directory that holds it.
+        expected_spec: The environment's ``policy_spec()``; every key it has must match ``policy.json``.
+            None skips the check.
+
+    Returns:
+        The TorchScript module (on CPU) and the spec read from ``policy.json``.
+
+    Raises:
+        FileNotFoundError: ``policy.pt`` or the ``policy.json`` beside it is missing.
+        SpecMismatchError: The spec differs; the message names each differing key with both values.
+    """
+    path = Path(path)
+    policy_path = path / "policy.pt" if path.is_dir() else path
+    spec_path = policy_path.with_name("policy.json")
+    if not policy_path.is_file():
+        raise FileNotFoundError(f"Exported policy {policy_path} does not exist.")
+    if not spec_path.is_file():
+        raise FileNotFoundError(
+            f"{spec_path} is missing: an exported policy needs its policy.json beside {policy_path.name} "
+            "(observation order, scales, history length); re-export it with legged_thermal.learning.export."
+        )
+    spec = json.loads(spec_path.read_text())
+    if spec.get("format_version") != POLICY_FORMAT_VERSION:
+        raise SpecMismatchError(
+            f"{spec_path} has format_version {spec.get('format_version')!r}; this code reads {POLICY_FORMAT_VERSION}."
+        )
+    if expected_spec is not None:
+        differences = spec_differences(spec, expected_spec)
+        if differences:
+            raise SpecMismatchError(
+                f"{spec_path} differs from the environment's policy spec:\n  "
+                + "\n  ".join(f"policy.json {line}" for line in differences)
+            )
+    return torch.jit.load(str(policy_path), map_location="cpu"), spec
+
+
+def _export_onnx(actor_model: MLPModel, obs_dim: int, path: Path) -> None:
+    """ONNX export (optional: a failure only warns)."""
+    module = actor_model.as_onnx(verbose=False).to("cpu").eval()
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        torch.onnx.export(
+            module,
+            (torch.zeros(1, obs_dim),),
+            str(tmp),
+            export_params=True,
+            opset_version=18,
+            input_names=["obs_history"],
+            output_names=["actions"],
+            dynamic_axes={"obs_history": {0: "batch"}, "actions": {0: "batch"}},
+            dynamo=False,
+        )
+        os.replace(tmp, path)
+    except Exception as error:  # optional artefact: never fail a training run over it
+        tmp.unlink(missing_ok=True)
+        warnings.warn(f"ONNX export to {path} failed, skipped: {error}", stacklevel=2)

@@ -1,0 +1,181 @@
+"""PPO with the HIO encoder update (HIMLoco's two-stage optimisation) for rsl-rl 5.5.1.
+
+Use it as ``algorithm: {"class_name": "legged_thermal.learning.ppo:HIOPPO", ...}`` with an
+:class:`~legged_thermal.learning.models.HIOActor`. Per environment step it stores the HIO targets (next frame
+and true next velocity, taken from ``extras["critic_pre_reset"]`` so that terminated envs use their pre-reset
+observation) as an extra observation group of the rollout storage; per PPO mini-batch it first takes one encoder
+step on that mini-batch (as HIMLoco does) and then lets rsl-rl's PPO step run unchanged.
+
+Multi-GPU (``WORLD_SIZE > 1``): the encoder's gradients are averaged across ranks with rsl-rl's own
+``reduce_gradients_in_buckets`` before clipping, and its weights are part of the actor's state dict, which
+rsl-rl broadcasts from rank 0 at the start of ``learn``. Sinkhorn codes are computed per rank on the local
+mini-batch (HIMLoco does not all-reduce them either).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import defaultdict
+from collections.abc import Callable, Generator, Iterable
+from itertools import chain
+
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.models import MLPModel
+from rsl_rl.storage import RolloutStorage
+from rsl_rl.utils import reduce_gradients_in_buckets, resolve_optimizer
+from tensordict import TensorDict
+from torch import nn
+
+from legged_thermal.learning.models import HIOActor
+
+HIO_TARGET_KEY = "hio_target"
+"""Rollout-storage group with the HIO targets [next frame (F), next true velocity (3)], shape (N, F + 3)."""
+
+CRITIC_PRE_RESET_KEY = "critic_pre_reset"
+"""``extras`` key of the critic observation computed before this step's resets, shape (N, critic_dim)."""
+
+
+class HIORolloutStorage(RolloutStorage):
+    """rsl-rl's storage with one more observation group (the HIO targets) and a per-mini-batch hook."""
+
+    def __init__(self, like: RolloutStorage, target_dim: int) -> None:
+        """Allocate a storage of the same shape as ``like`` plus the ``hio_target`` group.
+
+        Args:
+            like: The storage rsl-rl built (only its sizes are used).
+            target_dim: Size of the HIO target (frame_dim + 3).
+        """
+        template = like.observations[0].clone()
+        template[HIO_TARGET_KEY] = torch.zeros(like.num_envs, target_dim, device=like.device)
+        super().__init__(
+            like.training_type, like.num_envs, like.num_transitions_per_env, template, like.actions_shape, like.device
+        )
+        self.on_mini_batch: Callable[[RolloutStorage.Batch], None] | None = None
+        """Called with each mini-batch before PPO sees it."""
+
+    def mini_batch_generator(
+        self, num_mini_batches: int, num_epochs: int = 8
+    ) -> Generator[RolloutStorage.Batch, None, None]:
+        """rsl-rl's shuffled mini-batches, each passed to :attr:`on_mini_batch` first."""
+        for batch in super().mini_batch_generator(num_mini_batches, num_epochs):
+            if self.on_mini_batch is not None:
+                self.on_mini_batch(batch)
+            yield batch
+
+
+class HIOPPO(PPO):
+    """PPO whose actor contains an HIO encoder trained by its own optimiser, once per PPO mini-batch.
+
+    ``update()`` returns rsl-rl's losses plus ``hio_vel_mse``, ``hio_swap`` (the two HIO losses) and
+    ``hio_vel_error_mps`` (mean L2 error of the velocity estimate [m/s]); the runner logs them as ``Loss/<key>``.
+    """
+
+    actor: HIOActor
+
+    def __init__(
+        self,
+        actor: HIOActor,
+        critic: MLPModel,
+        storage: RolloutStorage,
+        *,
+        optimizer: str = "adam",
+        learning_rate: float = 0.001,
+        **kwargs,
+    ) -> None:
+        """Build PPO, then swap in the HIO storage and an optimiser without the encoder.
+
+        Args:
+            actor: The actor; must be an :class:`HIOActor`.
+            critic: The critic (feed-forward).
+            storage: rsl-rl's storage; replaced by an :class:`HIORolloutStorage` of the same size.
+            optimizer: PPO optimiser name (as in rsl-rl).
+            learning_rate: PPO learning rate.
+            **kwargs: Every other :class:`rsl_rl.algorithms.PPO` argument.
+        """
+        if not isinstance(actor, HIOActor):
+            raise TypeError(f"HIOPPO needs an HIOActor, got {type(actor).__name__}; use PPO for a plain MLP actor.")
+        if actor.is_recurrent or critic.is_recurrent:
+            raise ValueError("HIOPPO supports feed-forward actor and critic models only.")
+        storage = HIORolloutStorage(storage, target_dim=actor.frame_dim + actor.velocity_dim)
+        super().__init__(actor, critic, storage, optimizer=optimizer, learning_rate=learning_rate, **kwargs)
+        # rsl-rl's optimiser holds every actor parameter; PPO must not train the encoder
+        self.optimizer = resolve_optimizer(optimizer)(
+            chain(self._raw_actor.policy_parameters(), self._raw_critic.parameters()), lr=learning_rate
+        )  # type: ignore[operator]
+        self.storage.on_mini_batch = self._update_encoder
+        self._hio_sums: dict[str, float] = defaultdict(float)
+        self._hio_updates = 0
+
+    @property
+    def encoder(self) -> nn.Module:
+        """The HIO encoder (with its ``optimizer``)."""
+        return self._raw_actor.encoder
+
+    def process_env_step(
+        self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict[str, torch.Tensor]
+    ) -> None:
+        """Attach this step's HIO targets to the transition, then record it as rsl-rl does."""
+        if CRITIC_PRE_RESET_KEY not in extras:
+            raise KeyError(
+                f"HIOPPO needs extras['{CRITIC_PRE_RESET_KEY}'] (N, critic_dim) from env.step(): the critic "
+                "observation before resets, whose [:frame_dim] and [frame_dim:frame_dim+3] are the HIO targets."
+            )
+        end = self._raw_actor.frame_dim + self._raw_actor.velocity_dim
+        target = extras[CRITIC_PRE_RESET_KEY][:, :end].to(self.device)
+        # Shallow copy: the env's own TensorDict must not gain the key
+        observations = self.transition.observations.copy()  # type: ignore[union-attr]
+        observations[HIO_TARGET_KEY] = target
+        self.transition.observations = observations
+        super().process_env_step(obs, rewards, dones, extras)
+
+    def update(self) -> dict[str, float]:
+        """PPO update with one encoder step per mini-batch; returns PPO's and the HIO losses."""
+        self._hio_sums = defaultdict(float)
+        self._hio_updates = 0
+        loss_dict = super().update()
+        count = max(self._hio_updates, 1)
+        loss_dict["hio_vel_mse"] = self._hio_sums["vel_mse"] / count
+        loss_dict["hio_swap"] = self._hio_sums["swap"] / count
+        loss_dict["hio_vel_error_mps"] = self._hio_sums["vel_error"] / count / self._raw_actor.velocity_obs_scale
+        return loss_dict
+
+    def save(self) -> dict:
+        """rsl-rl's dict plus the encoder optimiser state (the encoder weights are in the actor's)."""
+        saved = super().save()
+        saved["hio_optimizer_state_dict"] = self.encoder.optimizer.state_dict()
+        return saved
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
+        """Load as rsl-rl does; with the optimiser also restore the encoder's optimiser state."""
+        load_iteration = super().load(loaded_dict, load_cfg, strict)
+        if load_cfg is None or load_cfg.get("optimizer"):
+            state = loaded_dict.get("hio_optimizer_state_dict")
+            if state is not None:
+                self.encoder.optimizer.load_state_dict(state)
+            elif strict:
+                raise KeyError("The checkpoint has no 'hio_optimizer_state_dict' (it was not written by HIOPPO).")
+            else:
+                warnings.warn("Checkpoint without HIO optimiser state: the encoder's Adam starts fresh.", stacklevel=2)
+        return load_iteration
+
+    def _update_encoder(self, batch: RolloutStorage.Batch) -> None:
+        """One encoder step on a mini-batch (called by the storage before PPO's step on it)."""
+        actor = self._raw_actor
+        observations: TensorDict = batch.observations  # type: ignore[assignment]
+        target = observations[HIO_TARGET_KEY]
+        with torch.no_grad():
+            history = actor.encoder_input(observations)
+        losses = actor.encoder.update(
+            history,
+            target[:, : actor.frame_dim],
+            target[:, actor.frame_dim : actor.frame_dim + actor.velocity_dim],
+            reduce_grads=self._reduce_encoder_gradients if self.is_multi_gpu else None,
+        )
+        for name, value in losses.items():
+            self._hio_sums[name] += value
+        self._hio_updates += 1
+
+    def _reduce_encoder_gradients(self, params: Iterable[nn.Parameter]) -> None:
+        """Average encoder gradients across GPUs, as rsl-rl does for the policy."""
+        reduce_gradients_in_buckets(params, self.gpu_world_size, self.grad_reduce_bucket_mb)

@@ -1,0 +1,125 @@
+"""Config loading: layers, overrides, strict keys and types, term tables, TOML round trip."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from legged_thermal.config import ConfigError, build, from_dict, parse_override, replace, to_dict, to_toml
+from legged_thermal.registry import Registry
+
+
+@dataclass(frozen=True)
+class TermParams:
+    weight: float = 0.0
+
+
+@dataclass(frozen=True)
+class SigmaParams(TermParams):
+    sigma: float = 0.25
+
+
+class Plain:
+    Params = TermParams
+
+
+class Tracking:
+    Params = SigmaParams
+
+
+TERMS: Registry[type] = Registry("test term")
+TERMS.add("plain_l2", Plain)
+TERMS.add("tracking_exp", Tracking)
+
+
+@dataclass(frozen=True)
+class Inner:
+    num_envs: int = 16
+    spacing: float = 2.0
+    ranges: tuple[float, float] = (-1.0, 1.0)
+    mode: str = "reset"
+
+
+@dataclass(frozen=True)
+class Outer:
+    name: str = "a"
+    flag: bool = False
+    inner: Inner = field(default_factory=Inner)
+    terms: dict = field(default_factory=lambda: {"plain_l2": TermParams(1.0)}, metadata={"registry": TERMS})
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    return path
+
+
+def test_layers_apply_in_order(tmp_path: Path) -> None:
+    path = write(tmp_path, "name = 'file'\n[inner]\nnum_envs = 64\n[terms.tracking_exp]\nweight = 0.8\n")
+    cfg = build(Outer, [path], ["inner.num_envs=128", "inner.spacing=3"])
+    assert cfg.name == "file"
+    assert cfg.inner.num_envs == 128
+    assert cfg.inner.spacing == 3.0 and isinstance(cfg.inner.spacing, float)
+    assert cfg.terms["plain_l2"].weight == 1.0  # the default entry survives the file's table
+    assert cfg.terms["tracking_exp"] == SigmaParams(weight=0.8, sigma=0.25)
+
+
+def test_override_values_parse_as_toml() -> None:
+    assert parse_override("a.b=[1, 2.5]") == {"a": {"b": [1, 2.5]}}
+    assert parse_override("a='x y'") == {"a": "x y"}
+    assert parse_override("a=true") == {"a": True}
+    assert parse_override("run=my_run") == {"run": "my_run"}  # not TOML: taken as a bare string
+    with pytest.raises(ConfigError, match=r"key\.path=VALUE"):
+        parse_override("no_equals_sign")
+
+
+def test_unknown_key_names_path_and_suggests() -> None:
+    with pytest.raises(ConfigError, match=r"inner\.num_env'.*did you mean 'num_envs'"):
+        build(Outer, [], ["inner.num_env=3"])
+
+
+def test_unknown_key_in_file_is_an_error(tmp_path: Path) -> None:
+    path = write(tmp_path, "[inner]\nspacng = 1.0\n")
+    with pytest.raises(ConfigError, match=r"inner\.spacng.*spacing"):
+        build(Outer, [path])
+
+
+def test_wrong_types_name_the_key() -> None:
+    with pytest.raises(ConfigError, match=r"inner\.num_envs: expected an integer, got 'many'"):
+        build(Outer, [], ["inner.num_envs='many'"])
+    with pytest.raises(ConfigError, match=r"flag: expected bool"):
+        build(Outer, [], ["flag=1"])
+    with pytest.raises(ConfigError, match=r"inner\.ranges: expected 2 values"):
+        build(Outer, [], ["inner.ranges=[1.0, 2.0, 3.0]"])
+    with pytest.raises(ConfigError, match=r"inner\.spacing: expected a number"):
+        build(Outer, [], ["inner.spacing=true"])
+
+
+def test_unknown_term_lists_registered() -> None:
+    with pytest.raises(ConfigError, match=r"terms: unknown test term 'tracking_xep'.*tracking_exp"):
+        build(Outer, [], ["terms.tracking_xep.weight=1.0"])
+    with pytest.raises(ConfigError, match=r"terms\.tracking_exp\.sigam.*sigma"):
+        build(Outer, [], ["terms.tracking_exp.sigam=1.0"])
+
+
+def test_round_trip_through_toml(tmp_path: Path) -> None:
+    cfg = build(Outer, [], ["inner.ranges=[0.5, 2.0]", "terms.tracking_exp.sigma=0.5", "name='q\"uote'"])
+    path = write(tmp_path, to_toml(cfg))
+    assert build(Outer, [path]) == cfg
+    assert from_dict(Outer, to_dict(cfg)) == cfg
+
+
+def test_replace_is_checked() -> None:
+    cfg = replace(Outer(), ["inner.mode='interval'"])
+    assert cfg.inner.mode == "interval" and Outer().inner.mode == "reset"
+    with pytest.raises(ConfigError):
+        replace(Outer(), ["inner.nope=1"])
+
+
+def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match=r"nope\.toml"):
+        build(Outer, [tmp_path / "nope.toml"])
+    with pytest.raises(ConfigError, match="invalid TOML"):
+        build(Outer, [write(tmp_path, "name = ")])

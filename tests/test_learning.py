@@ -1,0 +1,296 @@
+"""Tests of legged_thermal.learning on CPU with a tiny fake environment that follows the env contract."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from legged_thermal.learning.checkpoint import (
+    CheckpointError,
+    SpecMismatchError,
+    latest_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+)
+from legged_thermal.learning.export import export_policy, load_exported_policy
+from legged_thermal.learning.hio import HIOEncoder, sinkhorn_knopp
+from legged_thermal.learning.ppo import HIO_TARGET_KEY, HIOPPO
+from legged_thermal.learning.runner import (
+    PPOConfig,
+    RunnerConfig,
+    TrainConfig,
+    make_runner,
+    train,
+)
+
+FRAME, HISTORY, ACTIONS = 57, 6, 12
+
+
+class FakeEnv(VecEnv):
+    """Random linear dynamics with the observation layout and extras of the real environment."""
+
+    def __init__(self, num_envs: int = 16, device: str = "cpu", seed: int = 0, max_episode_length: int = 30) -> None:
+        self.num_envs, self.num_actions, self.device, self.cfg = num_envs, ACTIONS, device, {"name": "fake"}
+        self.max_episode_length = max_episode_length
+        self.generator = torch.Generator(device=device).manual_seed(seed)
+        self.mix = torch.randn(ACTIONS, FRAME, generator=self.generator, device=device) * 0.1
+        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=device)
+        self.history = torch.zeros(num_envs, HISTORY, FRAME, device=device)
+        self.velocity = torch.zeros(num_envs, 3, device=device)
+        self.force = torch.zeros(num_envs, 3, device=device)
+
+    def policy_spec(self) -> dict:
+        return {
+            "obs_frame_dim": FRAME,
+            "history_length": HISTORY,
+            "num_actions": ACTIONS,
+            "obs_names": [f"o{i}" for i in range(FRAME)],
+            "action_scale": 0.25,
+            "pd_gains": {"kp": 20.0, "kd": 0.5},
+        }
+
+    def _critic(self) -> torch.Tensor:
+        return torch.cat([self.history[:, 0], 2.0 * self.velocity, self.force], dim=-1)
+
+    def get_observations(self) -> TensorDict:
+        policy = self.history.reshape(self.num_envs, -1).clone()
+        return TensorDict({"policy": policy, "critic": self._critic()}, batch_size=[self.num_envs], device=self.device)
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        noise = torch.randn(self.num_envs, FRAME, generator=self.generator, device=self.device)
+        frame = torch.tanh(actions.clamp(-3, 3) @ self.mix + 0.5 * self.history[:, 0] + 0.1 * noise)
+        self.velocity = frame[:, :3] * 0.5  # the velocity is observable from the frame: the encoder can learn it
+        self.history = torch.cat([frame[:, None], self.history[:, :-1]], dim=1)
+        self.episode_length_buf += 1
+        critic_pre_reset = self._critic()
+        rewards = -0.01 * actions.square().sum(-1) + frame[:, 0]
+        terminated = torch.rand(self.num_envs, generator=self.generator, device=self.device) < 0.02
+        time_outs = self.episode_length_buf >= self.max_episode_length
+        dones = terminated | time_outs
+        self.history[dones] = 0.0
+        self.velocity[dones] = 0.0
+        self.episode_length_buf[dones] = 0
+        extras = {
+            "time_outs": time_outs,
+            "critic_pre_reset": critic_pre_reset,
+            "log": {"thermal/max_temperature": 40.0 + frame[:, 5].max()},
+        }
+        return self.get_observations(), rewards, dones, extras
+
+
+def small_cfg(max_iterations: int = 2, **runner: object) -> TrainConfig:
+    return TrainConfig(
+        runner=RunnerConfig(
+            num_steps_per_env=8, max_iterations=max_iterations, save_interval=1, console="quiet", **runner
+        ),
+    )
+
+
+def test_train_writes_checkpoint_export_and_logs(tmp_path: Path) -> None:
+    env = FakeEnv()
+    calls: list[tuple[int, dict[str, float]]] = []
+    result = train(env, small_cfg(), tmp_path, export_spec=env.policy_spec(), on_iteration=lambda i, s: calls.append((i, s)))
+    assert [i for i, _ in calls] == [0, 1]
+    scalars = calls[-1][1]
+    for tag in ("Loss/hio_vel_mse", "Loss/hio_swap", "Loss/hio_vel_error_mps", "Perf/total_fps", "Loss/value"):
+        assert math.isfinite(scalars[tag]), tag
+    assert "thermal/max_temperature" in scalars
+    assert result.checkpoint == tmp_path / "model_1.pt" and result.checkpoint.is_file()
+    assert latest_checkpoint(tmp_path) == tmp_path / "model_1.pt"
+    assert result.next_iteration == 2
+    assert {"policy.pt", "policy.json", "policy.onnx"} <= {p.name for p in (tmp_path / "exported").iterdir()}
+    assert list(tmp_path.glob("events.out.tfevents*"))
+    assert (tmp_path / "train_config.json").is_file()
+    assert not list(tmp_path.glob(".*tmp"))  # no temporary files left behind
+
+
+def _state(runner) -> dict:
+    alg = runner.alg
+    return {
+        "actor": alg.actor.state_dict(),
+        "critic": alg.critic.state_dict(),
+        "optimizer": alg.optimizer.state_dict()["state"],
+        "hio_optimizer": alg.encoder.optimizer.state_dict()["state"],
+        "lr": alg.learning_rate,
+    }
+
+
+def _assert_equal(a: object, b: object) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for key in a:
+            _assert_equal(a[key], b[key])
+    elif isinstance(a, torch.Tensor):
+        assert torch.equal(a, b)
+    else:
+        assert a == b
+
+
+def test_resume_restores_state_and_continues_at_next_iteration(tmp_path: Path) -> None:
+    env = FakeEnv()
+    first = train(env, small_cfg(max_iterations=2), tmp_path / "a", export_spec=env.policy_spec())
+    saved = _state(first.runner)
+    assert saved["hio_optimizer"] and saved["optimizer"]  # both Adams have moments to restore
+
+    resumed = make_runner(env, small_cfg(max_iterations=4), None, policy_spec=env.policy_spec())
+    resumed.load(first.checkpoint)
+    _assert_equal(_state(resumed), saved)
+    assert resumed.current_learning_iteration == 2
+
+    calls: list[int] = []
+    result = train(
+        env,
+        small_cfg(max_iterations=4),
+        tmp_path / "b",
+        resume_from=first.checkpoint,
+        export_spec=env.policy_spec(),
+        on_iteration=lambda i, s: calls.append(i),
+    )
+    assert calls == [2, 3]
+    assert result.checkpoint == tmp_path / "b" / "model_3.pt"
+    assert load_checkpoint(result.checkpoint)["iter"] == 3
+
+
+def test_exported_policy_matches_actor(tmp_path: Path) -> None:
+    env = FakeEnv()
+    cfg = small_cfg()
+    cfg = TrainConfig(policy=type(cfg.policy)(actor_obs_normalization=True), runner=cfg.runner)
+    runner = make_runner(env, cfg, None)
+    actor = runner.alg.get_policy()
+    actor.update_normalization(TensorDict({"policy": 3.0 * torch.randn(64, HISTORY * FRAME) + 1.0}, batch_size=[64]))
+    with torch.no_grad():
+        for p in actor.encoder.history_encoder.parameters():  # make sure the encoder output matters
+            p.add_(0.1 * torch.randn_like(p))
+    actor.eval()
+    policy_path = export_policy(actor, env.policy_spec(), tmp_path)
+    module, spec = load_exported_policy(policy_path, env.policy_spec())
+    assert spec["obs_dim"] == HISTORY * FRAME and spec["has_encoder"]
+    history = torch.randn(32, HISTORY * FRAME)
+    obs = TensorDict({"policy": history}, batch_size=[32])
+    with torch.no_grad():
+        expected = actor(obs)
+        exported = module(history)
+        velocity = module.estimate_velocity(history)
+    torch.testing.assert_close(exported, expected, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(velocity, actor.estimate_velocity(obs), rtol=1e-5, atol=1e-6)
+    # Without the encoder the actions would differ: the export really contains it
+    with torch.no_grad():
+        zeroed = torch.jit.load(str(policy_path))
+        zeroed.history_encoder.mlp[-1].weight.zero_()
+        assert not torch.allclose(zeroed(history), expected)
+
+
+def test_hio_losses_decrease_on_fixed_batch() -> None:
+    torch.manual_seed(0)
+    encoder = HIOEncoder(FRAME, HISTORY)
+    history = torch.randn(256, HISTORY * FRAME)
+    next_frame = torch.tanh(history[:, :FRAME] + 0.1 * torch.randn(256, FRAME))
+    next_velocity = history[:, :3] * 0.5
+    losses = [encoder.update(history, next_frame, next_velocity) for _ in range(50)]
+    assert losses[-1]["vel_mse"] < 0.5 * losses[0]["vel_mse"]
+    assert losses[-1]["swap"] < losses[0]["swap"] - 0.01
+    assert all(p.grad is None for p in encoder.parameters())  # no stale gradients for PPO to clip/reduce
+
+
+def test_sinkhorn_codes_have_balanced_marginals() -> None:
+    torch.manual_seed(0)
+    scores = torch.nn.functional.normalize(torch.randn(512, 16), dim=-1) @ torch.nn.functional.normalize(
+        torch.randn(32, 16), dim=-1
+    ).T
+    codes = sinkhorn_knopp(scores, eps=0.05, iterations=3)
+    assert codes.shape == (512, 32) and (codes >= 0).all()
+    torch.testing.assert_close(codes.sum(dim=1), torch.ones(512))  # each sample: a distribution
+    per_prototype = codes.sum(dim=0)
+    assert torch.allclose(per_prototype, torch.full((32,), 512 / 32), rtol=0.25)
+    converged = sinkhorn_knopp(scores, eps=0.05, iterations=200).sum(dim=0)
+    torch.testing.assert_close(converged, torch.full((32,), 512 / 32), rtol=1e-3, atol=1e-3)
+    assert not codes.requires_grad
+
+
+def test_checkpoint_errors_are_clear(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="model_7.pt does not exist.*none"):
+        load_checkpoint(tmp_path / "model_7.pt")
+    (tmp_path / "garbage.pt").write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="not a legged_thermal checkpoint or is corrupt"):
+        load_checkpoint(tmp_path / "garbage.pt")
+
+    env = FakeEnv()
+    result = train(env, small_cfg(max_iterations=1), tmp_path, export_spec=env.policy_spec())
+    with pytest.raises(FileNotFoundError, match="model_0.pt"):
+        load_checkpoint(tmp_path / "model_9.pt")  # lists what exists
+    data = result.checkpoint.read_bytes()
+    (tmp_path / "truncated.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(tmp_path / "truncated.pt")
+    save_checkpoint(tmp_path / "plain.pt", {"actor_state_dict": {}})
+    with pytest.raises(CheckpointError, match="not a legged_thermal checkpoint"):
+        load_checkpoint(tmp_path / "plain.pt")
+
+    other_spec = env.policy_spec() | {"obs_names": ["renamed", *env.policy_spec()["obs_names"][1:]]}
+    runner = make_runner(env, small_cfg(), None, policy_spec=other_spec)
+    with pytest.raises(SpecMismatchError, match=r"spec\.obs_names: stored"):
+        runner.load(result.checkpoint)
+
+
+def test_exported_policy_spec_errors(tmp_path: Path) -> None:
+    env = FakeEnv()
+    runner = make_runner(env, small_cfg(), None)
+    export_policy(runner.alg.get_policy(), env.policy_spec(), tmp_path)
+    wrong = env.policy_spec() | {"history_length": 5, "obs_names": ["x"]}
+    with pytest.raises(SpecMismatchError, match="policy.json history_length: stored 6 != expected 5") as info:
+        load_exported_policy(tmp_path / "policy.pt", wrong)
+    assert "obs_names" in str(info.value)
+    (tmp_path / "policy.json").unlink()
+    with pytest.raises(FileNotFoundError, match=r"policy\.json is missing"):
+        load_exported_policy(tmp_path)
+
+
+def test_encoder_is_not_in_ppo_optimizer() -> None:
+    env = FakeEnv()
+    alg = make_runner(env, small_cfg(), None).alg
+    assert isinstance(alg, HIOPPO)
+    in_optimizer = {id(p) for group in alg.optimizer.param_groups for p in group["params"]}
+    encoder = {id(p) for p in alg.encoder.parameters()}
+    policy = {id(p) for p in alg.actor.parameters()} - encoder
+    assert encoder and not encoder & in_optimizer
+    assert policy <= in_optimizer and {id(p) for p in alg.critic.parameters()} <= in_optimizer
+    assert {id(p) for group in alg.encoder.optimizer.param_groups for p in group["params"]} == encoder
+    assert all(k.startswith("encoder.") for k in alg.actor.state_dict() if "prototypes" in k or "target" in k)
+
+
+def test_returns_and_advantages_match_hand_computed_gae() -> None:
+    env = FakeEnv(num_envs=2)
+    cfg = TrainConfig(
+        ppo=PPOConfig(gamma=0.5, lam=0.5), runner=RunnerConfig(num_steps_per_env=3, console="quiet")
+    )
+    alg = make_runner(env, cfg, None).alg
+    last = alg.critic.mlp[-1]
+    with torch.no_grad():  # V(s) = 1 everywhere
+        last.weight.zero_()
+        last.bias.fill_(1.0)
+    rewards = torch.tensor([[1.0, 1.0], [1.0, 2.0], [1.0, 3.0]])
+    dones = torch.tensor([[False, False], [False, True], [False, False]])
+    time_outs = dones.clone()  # env 1 times out at step 1: r += gamma * V = 2.5
+    obs = env.get_observations()
+    targets = []
+    for step in range(3):
+        alg.act(obs)
+        target = torch.randn(2, env._critic().shape[-1])
+        targets.append(target[:, : FRAME + 3])
+        extras = {"time_outs": time_outs[step], "critic_pre_reset": target}
+        alg.process_env_step(obs, rewards[step], dones[step], extras)
+    alg.compute_returns(obs)
+    # Hand-computed GAE, gamma = lambda = 0.5, V = 1 (see the rollout above):
+    #   env 0: deltas 0.5 each; A2 = 0.5, A1 = 0.5 + 0.25 * 0.5 = 0.625, A0 = 0.5 + 0.25 * 0.625 = 0.65625
+    #   env 1: A2 = 3 + 0.5 - 1 = 2.5; step 1 is terminal with r = 2.5: A1 = 1.5; A0 = 0.5 + 0.25 * 1.5 = 0.875
+    expected_returns = torch.tensor([[1.65625, 1.875], [1.625, 2.5], [1.5, 3.5]])
+    torch.testing.assert_close(alg.storage.returns.squeeze(-1), expected_returns)
+    advantages = expected_returns - 1.0
+    normalised = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+    torch.testing.assert_close(alg.storage.advantages.squeeze(-1), normalised)
+    torch.testing.assert_close(alg.storage.observations[HIO_TARGET_KEY], torch.stack(targets))

@@ -1,0 +1,144 @@
+"""Every reward term against hand-computed values on crafted tensors, and the manager's bookkeeping."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from legged_thermal.rewards import REWARD_TERMS, RewardManager, StepData
+
+PAPER_TERMS = [
+    "track_lin_vel_xy_exp",
+    "track_ang_vel_z_exp",
+    "lin_vel_z_l2",
+    "ang_vel_xy_l2",
+    "flat_orientation_l2",
+    "joint_acc_l2",
+    "termination",
+    "base_height_l2",
+    "foot_clearance",
+    "action_rate_l2",
+    "action_smoothness_l2",
+    "motor_temperature_cbf",
+]
+
+
+def make_data(n: int = 2, **changes: object) -> StepData:
+    zeros = lambda *s: torch.zeros(n, *s)  # noqa: E731
+    data = StepData(
+        command=zeros(3),
+        base_lin_vel_b=zeros(3),
+        base_ang_vel_b=zeros(3),
+        projected_gravity_b=torch.tensor([[0.0, 0.0, -1.0]]).repeat(n, 1),
+        base_height=torch.full((n,), 0.30),
+        joint_pos=zeros(12),
+        joint_vel=zeros(12),
+        joint_acc=zeros(12),
+        joint_torque=zeros(12),
+        actions=zeros(12),
+        prev_actions=zeros(12),
+        prev_prev_actions=zeros(12),
+        foot_pos_b=torch.full((n, 4, 3), -0.2),
+        foot_vel_w=zeros(4, 3),
+        motor_temperature=torch.full((n, 12), 40.0),
+        motor_dTdt=zeros(12),
+        terminated=torch.zeros(n, dtype=torch.bool),
+        gamma_T=0.35,
+    )
+    return dataclasses.replace(data, **changes)
+
+
+def term(name: str, **params: float):
+    cls = REWARD_TERMS.get(name)
+    return cls(cls.Params(weight=1.0, **params))
+
+
+def test_paper_terms_are_registered() -> None:
+    assert set(PAPER_TERMS) <= set(REWARD_TERMS.names())
+
+
+def test_tracking_kernels() -> None:
+    data = make_data(command=torch.tensor([[1.0, 0.0, 0.5], [0.0, 0.0, 0.0]]))
+    data = dataclasses.replace(data, base_lin_vel_b=torch.tensor([[0.5, 0.5, 9.0], [0.0, 0.0, 0.0]]))
+    lin = term("track_lin_vel_xy_exp", sigma=0.25)(data)
+    assert lin[0].item() == pytest.approx(math.exp(-(0.25 + 0.25) / 0.25))
+    assert lin[1].item() == pytest.approx(1.0)
+    ang = term("track_ang_vel_z_exp", sigma=0.25)(data)
+    assert ang[0].item() == pytest.approx(math.exp(-0.25 / 0.25))
+
+
+def test_penalties() -> None:
+    data = make_data(
+        base_lin_vel_b=torch.tensor([[0.0, 0.0, 0.3], [0.0, 0.0, 0.0]]),
+        base_ang_vel_b=torch.tensor([[0.1, -0.2, 5.0], [0.0, 0.0, 0.0]]),
+        projected_gravity_b=torch.tensor([[0.6, 0.0, -0.8], [0.0, 0.0, -1.0]]),
+        base_height=torch.tensor([0.25, 0.30]),
+        joint_acc=torch.full((2, 12), 10.0),
+        terminated=torch.tensor([True, False]),
+    )
+    assert term("lin_vel_z_l2")(data).tolist() == pytest.approx([0.09, 0.0])
+    assert term("ang_vel_xy_l2")(data).tolist() == pytest.approx([0.05, 0.0])
+    assert term("flat_orientation_l2")(data).tolist() == pytest.approx([0.36, 0.0])
+    assert term("joint_acc_l2")(data).tolist() == pytest.approx([1200.0, 1200.0])
+    assert term("termination")(data).tolist() == [1.0, 0.0]
+    assert term("base_height_l2", target=0.30)(data).tolist() == pytest.approx([0.0025, 0.0])
+
+
+def test_foot_clearance_weights_height_error_by_foot_speed() -> None:
+    foot_pos = torch.full((2, 4, 3), -0.2)
+    foot_pos[0, 0, 2] = -0.3  # FR foot 10 cm below the target, moving at 0.5 m/s
+    foot_pos[0, 1, 2] = -0.25  # FL 5 cm below, standing still: no penalty
+    foot_vel = torch.zeros(2, 4, 3)
+    foot_vel[0, 0] = torch.tensor([0.3, 0.4, 2.0])  # vertical speed does not count
+    data = make_data(foot_pos_b=foot_pos, foot_vel_w=foot_vel)
+    assert term("foot_clearance", target=-0.2)(data).tolist() == pytest.approx([0.01 * 0.5, 0.0])
+
+
+def test_action_rate_and_smoothness() -> None:
+    a, a1, a2 = torch.full((1, 12), 1.0), torch.full((1, 12), 0.5), torch.full((1, 12), 0.5)
+    data = make_data(n=1, actions=a, prev_actions=a1, prev_prev_actions=a2)
+    assert term("action_rate_l2")(data).item() == pytest.approx(12 * 0.25)
+    assert term("action_smoothness_l2")(data).item() == pytest.approx(12 * 0.25)  # 1 - 1 + 0.5 = 0.5
+
+
+@pytest.mark.parametrize(
+    ("temperature", "dTdt_K_per_min", "expected_per_motor"),
+    [
+        (40.0, 1.0, 0.0),  # below the band: T_clip = 55, barrier = -1 + 0.35 * 5 = 0.75 >= 0
+        (40.0, 3.0, -1.25),  # below the band but heating fast: -3 + 1.75
+        (58.0, 1.0, -0.3),  # inside: -1 + 0.35 * 2 = -0.3
+        (58.0, -2.0, 0.0),  # inside, cooling: satisfied
+        (70.0, -1.0, -0.75),  # above: T_clip = 65, 1 + 0.35 * (-5) = -0.75
+        (70.0, -2.0, 0.0),  # above, cooling fast enough: 2 - 1.75 = 0.25
+    ],
+)
+def test_motor_temperature_cbf(temperature: float, dTdt_K_per_min: float, expected_per_motor: float) -> None:
+    data = make_data(
+        n=1,
+        motor_temperature=torch.full((1, 12), temperature),
+        motor_dTdt=torch.full((1, 12), dTdt_K_per_min / 60.0),
+    )
+    value = term("motor_temperature_cbf", t_max=60.0, t_clip_min=55.0, t_clip_max=65.0)(data)
+    assert value.item() == pytest.approx(12 * expected_per_motor, abs=1e-5)
+
+
+def test_manager_scales_skips_zero_weights_and_sums_episodes() -> None:
+    table = {
+        "termination": REWARD_TERMS.get("termination").Params(weight=-200.0),
+        "lin_vel_z_l2": REWARD_TERMS.get("lin_vel_z_l2").Params(weight=0.0),
+        "base_height_l2": REWARD_TERMS.get("base_height_l2").Params(weight=-1.0, target=0.3),
+    }
+    manager = RewardManager(table, num_envs=2, dt=0.02, device=torch.device("cpu"))
+    assert list(manager.terms) == ["termination", "base_height_l2"]
+    data = make_data(terminated=torch.tensor([True, False]), base_height=torch.tensor([0.3, 0.2]))
+    total = manager.compute(data)
+    assert total.tolist() == pytest.approx([-200.0 * 0.02, -1.0 * 0.01 * 0.02])
+    manager.compute(data)
+    log = manager.reset(torch.tensor([1]), episode_length_s=1.0)
+    assert log["episode_reward/base_height_l2"].item() == pytest.approx(2 * -0.0002)
+    assert manager.episode_sums["base_height_l2"].tolist() == pytest.approx([0.0, 0.0])
+    assert manager.episode_sums["termination"].tolist() == pytest.approx([-8.0, 0.0])
+    assert "termination" in manager.table()
