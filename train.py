@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from legged_thermal.envs.tasks import TASKS
+from legged_thermal.envs.tasks import TASKS, preset_names
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -24,6 +24,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--run-name", help="run folder name under logs/<task>/ (default: date and time)")
     parser.add_argument("--resume", action="store_true", help="continue the latest checkpoint of --run-name")
     parser.add_argument("--checkpoint", help="resume from or start with this checkpoint file")
+    parser.add_argument("--preset", choices=preset_names(), help="training preset layered over the task")
     parser.add_argument("--config", action="append", default=[], help="extra TOML file layered over the task")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="config override, VALUE as TOML"

@@ -84,7 +84,7 @@ class A1ThermalEnv(VecEnv):
 
         params = load_thermal_params(env_cfg.thermal.params_file or None)
         if env_cfg.thermal.joule_coeff > 0.0:
-            params = dataclasses.replace(params, joule_coeff=env_cfg.thermal.joule_coeff)
+            params = params.replace(joule_coeff=env_cfg.thermal.joule_coeff)
         self.thermal = ThermalNetwork(params, self.num_envs, self.device, dt=self.dt)
         self.gamma_T = float(self.thermal.gamma_T)
 

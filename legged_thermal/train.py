@@ -9,7 +9,8 @@ from pathlib import Path
 
 from legged_thermal.config import build, to_toml
 from legged_thermal.envs.config import TaskConfig
-from legged_thermal.envs.tasks import TASKS
+from legged_thermal.config import replace as replace_config
+from legged_thermal.envs.tasks import PRESET_DIR, TASKS
 
 CPU_NUM_ENVS = 64
 """Default env count on a CPU, where the task's thousands of envs would take minutes per iteration."""
@@ -33,8 +34,10 @@ def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:
         overrides.append(f"seed={args.seed}")
     if args.max_iterations is not None:
         overrides.append(f"train.runner.max_iterations={args.max_iterations}")
-    files = [*TASKS.get(args.task).files(), *args.config]
-    return build(TaskConfig, files, [*overrides, *args.set])
+    preset = [PRESET_DIR / f"{args.preset}.toml"] if args.preset else []
+    files = [*TASKS.get(args.task).files(), *preset, *args.config]
+    cfg = build(TaskConfig, files, [*overrides, *args.set])
+    return replace_config(cfg, [f"train.runner.seed={cfg.seed}"])  # one seed for env and learner
 
 
 def run_dir_for(args: argparse.Namespace) -> Path:

@@ -46,3 +46,50 @@ def test_packages_import() -> None:
 
     assert Path(legged_thermal.rewards.__file__).parent.name == "rewards"
     assert legged_thermal.envs.tasks.TASKS.get("a1_baseline").files()[0].name == "a1_thermal.toml"
+
+
+def test_plain_install_maps_the_folders_into_the_package(tmp_path: Path) -> None:
+    """``pip install .`` (not editable) puts envs/, rewards/, thermal/ under legged_thermal/ only."""
+    target = tmp_path / "site"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(target),
+            str(ROOT),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    top_level = {p.name for p in target.iterdir() if not p.name.endswith(".dist-info")}
+    assert top_level == {"legged_thermal"}
+    package = target / "legged_thermal"
+    for path in (
+        "envs/a1_thermal.py",
+        "envs/tasks/a1_thermal.toml",
+        "envs/tasks/presets/fast.toml",
+        "rewards/terms.py",
+        "thermal/network.py",
+        "resources/robots/a1/a1.xml",
+        "resources/robots/a1/thermal.toml",
+    ):
+        assert (package / path).is_file(), path
+    code = "import legged_thermal.rewards, legged_thermal.envs.tasks as t; print(t.TASKS.names())"
+    check = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin"},
+        timeout=120,
+    )
+    assert "a1_thermal" in check.stdout, check.stderr

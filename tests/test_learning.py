@@ -34,7 +34,9 @@ FRAME, HISTORY, ACTIONS = 57, 6, 12
 class FakeEnv(VecEnv):
     """Random linear dynamics with the observation layout and extras of the real environment."""
 
-    def __init__(self, num_envs: int = 16, device: str = "cpu", seed: int = 0, max_episode_length: int = 30) -> None:
+    def __init__(
+        self, num_envs: int = 16, device: str = "cpu", seed: int = 0, max_episode_length: int = 30
+    ) -> None:
         self.num_envs, self.num_actions, self.device, self.cfg = num_envs, ACTIONS, device, {"name": "fake"}
         self.max_episode_length = max_episode_length
         self.generator = torch.Generator(device=device).manual_seed(seed)
@@ -59,12 +61,16 @@ class FakeEnv(VecEnv):
 
     def get_observations(self) -> TensorDict:
         policy = self.history.reshape(self.num_envs, -1).clone()
-        return TensorDict({"policy": policy, "critic": self._critic()}, batch_size=[self.num_envs], device=self.device)
+        return TensorDict(
+            {"policy": policy, "critic": self._critic()}, batch_size=[self.num_envs], device=self.device
+        )
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         noise = torch.randn(self.num_envs, FRAME, generator=self.generator, device=self.device)
         frame = torch.tanh(actions.clamp(-3, 3) @ self.mix + 0.5 * self.history[:, 0] + 0.1 * noise)
-        self.velocity = frame[:, :3] * 0.5  # the velocity is observable from the frame: the encoder can learn it
+        self.velocity = (
+            frame[:, :3] * 0.5
+        )  # the velocity is observable from the frame: the encoder can learn it
         self.history = torch.cat([frame[:, None], self.history[:, :-1]], dim=1)
         self.episode_length_buf += 1
         critic_pre_reset = self._critic()
@@ -84,20 +90,29 @@ class FakeEnv(VecEnv):
 
 
 def small_cfg(max_iterations: int = 2, **runner: object) -> TrainConfig:
-    return TrainConfig(
-        runner=RunnerConfig(
-            num_steps_per_env=8, max_iterations=max_iterations, save_interval=1, console="quiet", **runner
-        ),
-    )
+    settings = {"num_steps_per_env": 8, "save_interval": 1, "console": "quiet"} | runner
+    return TrainConfig(runner=RunnerConfig(max_iterations=max_iterations, **settings))
 
 
 def test_train_writes_checkpoint_export_and_logs(tmp_path: Path) -> None:
     env = FakeEnv()
     calls: list[tuple[int, dict[str, float]]] = []
-    result = train(env, small_cfg(), tmp_path, export_spec=env.policy_spec(), on_iteration=lambda i, s: calls.append((i, s)))
+    result = train(
+        env,
+        small_cfg(),
+        tmp_path,
+        export_spec=env.policy_spec(),
+        on_iteration=lambda i, s: calls.append((i, s)),
+    )
     assert [i for i, _ in calls] == [0, 1]
     scalars = calls[-1][1]
-    for tag in ("Loss/hio_vel_mse", "Loss/hio_swap", "Loss/hio_vel_error_mps", "Perf/total_fps", "Loss/value"):
+    for tag in (
+        "Loss/hio_vel_mse",
+        "Loss/hio_swap",
+        "Loss/hio_vel_error_mps",
+        "Perf/total_fps",
+        "Loss/value",
+    ):
         assert math.isfinite(scalars[tag]), tag
     assert "thermal/max_temperature" in scalars
     assert result.checkpoint == tmp_path / "model_1.pt" and result.checkpoint.is_file()
@@ -162,7 +177,9 @@ def test_exported_policy_matches_actor(tmp_path: Path) -> None:
     cfg = TrainConfig(policy=type(cfg.policy)(actor_obs_normalization=True), runner=cfg.runner)
     runner = make_runner(env, cfg, None)
     actor = runner.alg.get_policy()
-    actor.update_normalization(TensorDict({"policy": 3.0 * torch.randn(64, HISTORY * FRAME) + 1.0}, batch_size=[64]))
+    actor.update_normalization(
+        TensorDict({"policy": 3.0 * torch.randn(64, HISTORY * FRAME) + 1.0}, batch_size=[64])
+    )
     with torch.no_grad():
         for p in actor.encoder.history_encoder.parameters():  # make sure the encoder output matters
             p.add_(0.1 * torch.randn_like(p))
@@ -178,10 +195,15 @@ def test_exported_policy_matches_actor(tmp_path: Path) -> None:
         velocity = module.estimate_velocity(history)
     torch.testing.assert_close(exported, expected, rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(velocity, actor.estimate_velocity(obs), rtol=1e-5, atol=1e-6)
+    onnx_reference = pytest.importorskip("onnx.reference")
+    session = onnx_reference.ReferenceEvaluator(str(tmp_path / "policy.onnx"))
+    (onnx_actions,) = session.run(None, {"obs_history": history.numpy()})
+    torch.testing.assert_close(torch.from_numpy(onnx_actions), expected, rtol=1e-4, atol=1e-5)
     # Without the encoder the actions would differ: the export really contains it
     with torch.no_grad():
         zeroed = torch.jit.load(str(policy_path))
-        zeroed.history_encoder.mlp[-1].weight.zero_()
+        for p in zeroed.history_encoder.parameters():
+            p.zero_()
         assert not torch.allclose(zeroed(history), expected)
 
 
@@ -199,14 +221,19 @@ def test_hio_losses_decrease_on_fixed_batch() -> None:
 
 def test_sinkhorn_codes_have_balanced_marginals() -> None:
     torch.manual_seed(0)
-    scores = torch.nn.functional.normalize(torch.randn(512, 16), dim=-1) @ torch.nn.functional.normalize(
-        torch.randn(32, 16), dim=-1
-    ).T
+    scores = (
+        torch.nn.functional.normalize(torch.randn(512, 16), dim=-1)
+        @ torch.nn.functional.normalize(torch.randn(32, 16), dim=-1).T
+    )
     codes = sinkhorn_knopp(scores, eps=0.05, iterations=3)
     assert codes.shape == (512, 32) and (codes >= 0).all()
     torch.testing.assert_close(codes.sum(dim=1), torch.ones(512))  # each sample: a distribution
+    # Three rounds balance the prototypes roughly (within 50% of B/K here, about half the spread of a plain softmax) ...
     per_prototype = codes.sum(dim=0)
-    assert torch.allclose(per_prototype, torch.full((32,), 512 / 32), rtol=0.25)
+    softmax_use = torch.softmax(scores / 0.05, dim=-1).sum(dim=0)
+    assert torch.allclose(per_prototype, torch.full((32,), 512 / 32), rtol=0.5)
+    assert per_prototype.std() < 0.6 * softmax_use.std()
+    # ... and the iteration converges to exactly equal use
     converged = sinkhorn_knopp(scores, eps=0.05, iterations=200).sum(dim=0)
     torch.testing.assert_close(converged, torch.full((32,), 512 / 32), rtol=1e-3, atol=1e-3)
     assert not codes.requires_grad

@@ -12,6 +12,12 @@ from pathlib import Path
 from legged_thermal.registry import Registry
 
 TASK_DIR = Path(__file__).resolve().parent
+PRESET_DIR = TASK_DIR / "presets"
+
+
+def preset_names() -> list[str]:
+    """Training presets (``--preset NAME``): TOML files in ``presets/`` layered over any task."""
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
 @dataclass(frozen=True)

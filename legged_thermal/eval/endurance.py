@@ -309,7 +309,8 @@ def main(argv: list[str] | None = None) -> int:
     mtp = result["minutes_to_protection"]
     print(
         f"minutes to protection (median): {mtp if mtp is not None else 'none within the run'}; "
-        f"tripped {result['tripped']}/{env.num_envs}, falls {result['falls']}, hottest {result['hottest_motor']}, "
+        f"tripped {result['tripped']}/{env.num_envs}, falls {result['falls']}, "
+        f"hottest {result['hottest_motor']}, "
         f"v_x {result['vx_mean']:.3f} m/s (error {result['vx_error_mean']:.3f})"
     )
     if args.json:

@@ -134,7 +134,8 @@ def load_checkpoint(
         differences = spec_differences(stored, expected)
         if differences:
             raise SpecMismatchError(
-                f"Checkpoint {path} does not fit the current model/environment:\n  " + "\n  ".join(differences)
+                f"Checkpoint {path} does not fit the current model/environment:\n  "
+                + "\n  ".join(differences)
             )
     return data
 

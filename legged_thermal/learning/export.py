@@ -24,7 +24,12 @@ from typing import Any
 import torch
 from rsl_rl.models import MLPModel
 
-from legged_thermal.learning.checkpoint import SpecMismatchError, atomic_write, spec_differences, to_json_value
+from legged_thermal.learning.checkpoint import (
+    SpecMismatchError,
+    atomic_write,
+    spec_differences,
+    to_json_value,
+)
 from legged_thermal.learning.models import HIOActor
 
 POLICY_FORMAT_VERSION = 1

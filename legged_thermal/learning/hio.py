@@ -53,7 +53,10 @@ def sinkhorn_knopp(scores: torch.Tensor, eps: float = 0.05, iterations: int = 3)
 
 
 def swapped_prediction_loss(
-    scores_source: torch.Tensor, scores_target: torch.Tensor, codes_source: torch.Tensor, codes_target: torch.Tensor,
+    scores_source: torch.Tensor,
+    scores_target: torch.Tensor,
+    codes_source: torch.Tensor,
+    codes_target: torch.Tensor,
     temperature: float,
 ) -> torch.Tensor:
     """SwAV's swapped prediction: each view predicts the other's codes, averaged over both directions.
@@ -188,13 +191,17 @@ class HIOEncoder(nn.Module):
             ``vel_mse`` and ``swap`` (the two losses) and ``vel_error`` (mean L2 error of the estimate, no grad).
         """
         velocity, latent_source = self.history_encoder(obs_history)
-        latent_target = F.normalize(self.target(torch.cat([next_frame, next_velocity], dim=-1)), p=2.0, dim=-1)
+        latent_target = F.normalize(
+            self.target(torch.cat([next_frame, next_velocity], dim=-1)), p=2.0, dim=-1
+        )
         prototypes = F.normalize(self.prototypes, p=2.0, dim=-1)
         scores_source = latent_source @ prototypes.T
         scores_target = latent_target @ prototypes.T
         codes_source = sinkhorn_knopp(scores_source.detach(), self.sinkhorn_eps, self.sinkhorn_iterations)
         codes_target = sinkhorn_knopp(scores_target.detach(), self.sinkhorn_eps, self.sinkhorn_iterations)
-        swap = swapped_prediction_loss(scores_source, scores_target, codes_source, codes_target, self.temperature)
+        swap = swapped_prediction_loss(
+            scores_source, scores_target, codes_source, codes_target, self.temperature
+        )
         vel_mse = F.mse_loss(velocity, next_velocity)
         vel_error = (velocity.detach() - next_velocity).norm(dim=-1).mean()
         return {"vel_mse": vel_mse, "swap": swap, "vel_error": vel_error}

@@ -84,7 +84,14 @@ class HIOActor(MLPModel):
         self.velocity_dim = velocity_dim
         self.latent_dim = latent_dim
         super().__init__(
-            obs, obs_groups, obs_set, output_dim, list(hidden_dims), activation, obs_normalization, distribution_cfg
+            obs,
+            obs_groups,
+            obs_set,
+            output_dim,
+            list(hidden_dims),
+            activation,
+            obs_normalization,
+            distribution_cfg,
         )
         if self.obs_dim != frame_dim * history_length:
             raise ValueError(

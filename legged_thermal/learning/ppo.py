@@ -49,7 +49,12 @@ class HIORolloutStorage(RolloutStorage):
         template = like.observations[0].clone()
         template[HIO_TARGET_KEY] = torch.zeros(like.num_envs, target_dim, device=like.device)
         super().__init__(
-            like.training_type, like.num_envs, like.num_transitions_per_env, template, like.actions_shape, like.device
+            like.training_type,
+            like.num_envs,
+            like.num_transitions_per_env,
+            template,
+            like.actions_shape,
+            like.device,
         )
         self.on_mini_batch: Callable[[RolloutStorage.Batch], None] | None = None
         """Called with each mini-batch before PPO sees it."""
@@ -94,7 +99,9 @@ class HIOPPO(PPO):
             **kwargs: Every other :class:`rsl_rl.algorithms.PPO` argument.
         """
         if not isinstance(actor, HIOActor):
-            raise TypeError(f"HIOPPO needs an HIOActor, got {type(actor).__name__}; use PPO for a plain MLP actor.")
+            raise TypeError(
+                f"HIOPPO needs an HIOActor, got {type(actor).__name__}; use PPO for a plain MLP actor."
+            )
         if actor.is_recurrent or critic.is_recurrent:
             raise ValueError("HIOPPO supports feed-forward actor and critic models only.")
         storage = HIORolloutStorage(storage, target_dim=actor.frame_dim + actor.velocity_dim)
@@ -137,7 +144,9 @@ class HIOPPO(PPO):
         count = max(self._hio_updates, 1)
         loss_dict["hio_vel_mse"] = self._hio_sums["vel_mse"] / count
         loss_dict["hio_swap"] = self._hio_sums["swap"] / count
-        loss_dict["hio_vel_error_mps"] = self._hio_sums["vel_error"] / count / self._raw_actor.velocity_obs_scale
+        loss_dict["hio_vel_error_mps"] = (
+            self._hio_sums["vel_error"] / count / self._raw_actor.velocity_obs_scale
+        )
         return loss_dict
 
     def save(self) -> dict:
@@ -154,9 +163,13 @@ class HIOPPO(PPO):
             if state is not None:
                 self.encoder.optimizer.load_state_dict(state)
             elif strict:
-                raise KeyError("The checkpoint has no 'hio_optimizer_state_dict' (it was not written by HIOPPO).")
+                raise KeyError(
+                    "The checkpoint has no 'hio_optimizer_state_dict' (it was not written by HIOPPO)."
+                )
             else:
-                warnings.warn("Checkpoint without HIO optimiser state: the encoder's Adam starts fresh.", stacklevel=2)
+                warnings.warn(
+                    "Checkpoint without HIO optimiser state: the encoder's Adam starts fresh.", stacklevel=2
+                )
         return load_iteration
 
     def _update_encoder(self, batch: RolloutStorage.Batch) -> None:

@@ -287,8 +287,11 @@ class _IterationLogger(Logger):
     def _line(self, it: int, start_it: int, total_it: int, scalars: dict[str, float]) -> str:
         done = it + 1 - start_it
         eta = datetime.timedelta(seconds=int(self.tot_time / done * (total_it - it - 1)))
-        parts = [f"it {it:>5d}/{total_it}", f"{scalars.get('Perf/total_fps', 0.0) / 1000:7.1f}k steps/s"]
-        for label, tag, fmt in (("reward", "Train/mean_reward", ".2f"), ("ep len", "Train/mean_episode_length", ".1f")):
+        parts = [f"it {it:>5d}/{total_it}", f"{scalars.get('Perf/total_fps', 0.0):>9,.0f} steps/s"]
+        for label, tag, fmt in (
+            ("reward", "Train/mean_reward", ".2f"),
+            ("ep len", "Train/mean_episode_length", ".1f"),
+        ):
             parts.append(f"{label} {scalars[tag]:{fmt}}" if tag in scalars else f"{label} n/a")
         for key in self.console_keys:
             for tag in (key, f"Episode/{key}"):
@@ -371,7 +374,11 @@ class HIORunner(OnPolicyRunner):
         self.logger.save_model(path, completed)
 
     def load(
-        self, path: str | os.PathLike, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None
+        self,
+        path: str | os.PathLike,
+        load_cfg: dict | None = None,
+        strict: bool = True,
+        map_location: str | None = None,
     ) -> dict | None:
         """Load a checkpoint (checked against this model and spec) and continue after its iteration.
 
@@ -384,7 +391,9 @@ class HIORunner(OnPolicyRunner):
         Returns:
             The ``infos`` stored with the checkpoint.
         """
-        data = load_checkpoint(path, expected=self.checkpoint_metadata, map_location=map_location or self.device)
+        data = load_checkpoint(
+            path, expected=self.checkpoint_metadata, map_location=map_location or self.device
+        )
         if self.alg.load(data, load_cfg, strict):
             self.current_learning_iteration = int(data["iter"]) + 1
         return data["infos"]
@@ -481,7 +490,11 @@ def train(
         checkpoint = log_dir / f"model_{runner.current_learning_iteration - 1}.pt" if ran else resume_from
         policy = export_policy(runner.alg.get_policy(), export_spec, log_dir / "exported")
     return TrainResult(
-        first, runner.current_learning_iteration, None if checkpoint is None else Path(checkpoint), policy, runner
+        first,
+        runner.current_learning_iteration,
+        None if checkpoint is None else Path(checkpoint),
+        policy,
+        runner,
     )
 
 
@@ -490,7 +503,9 @@ def _check_observations(env: VecEnv, hio: HIOConfig) -> None:
     obs = env.get_observations()
     missing = [group for group in ("policy", "critic") if group not in obs.keys()]
     if missing:
-        raise ValueError(f"The environment's observations lack the groups {missing}; it has {list(obs.keys())}.")
+        raise ValueError(
+            f"The environment's observations lack the groups {missing}; it has {list(obs.keys())}."
+        )
     history_dim = hio.frame_dim * hio.history_length
     if obs["policy"].shape[-1] != history_dim:
         raise ValueError(
