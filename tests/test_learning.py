@@ -21,6 +21,7 @@ from legged_thermal.learning.export import export_policy, load_exported_policy
 from legged_thermal.learning.hio import HIOEncoder, sinkhorn_knopp
 from legged_thermal.learning.ppo import HIO_TARGET_KEY, HIOPPO
 from legged_thermal.learning.runner import (
+    HIOConfig,
     PPOConfig,
     RunnerConfig,
     TrainConfig,
@@ -228,7 +229,8 @@ def test_sinkhorn_codes_have_balanced_marginals() -> None:
     codes = sinkhorn_knopp(scores, eps=0.05, iterations=3)
     assert codes.shape == (512, 32) and (codes >= 0).all()
     torch.testing.assert_close(codes.sum(dim=1), torch.ones(512))  # each sample: a distribution
-    # Three rounds balance the prototypes roughly (within 50% of B/K here, about half the spread of a plain softmax) ...
+    # Three rounds balance the prototypes roughly (within 50% of B/K here, about half the spread of a plain
+    # softmax) ...
     per_prototype = codes.sum(dim=0)
     softmax_use = torch.softmax(scores / 0.05, dim=-1).sum(dim=0)
     assert torch.allclose(per_prototype, torch.full((32,), 512 / 32), rtol=0.5)
@@ -240,7 +242,7 @@ def test_sinkhorn_codes_have_balanced_marginals() -> None:
 
 
 def test_checkpoint_errors_are_clear(tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match="model_7.pt does not exist.*none"):
+    with pytest.raises(FileNotFoundError, match=r"model_7\.pt does not exist.*none"):
         load_checkpoint(tmp_path / "model_7.pt")
     (tmp_path / "garbage.pt").write_bytes(b"not a checkpoint at all")
     with pytest.raises(CheckpointError, match="not a legged_thermal checkpoint or is corrupt"):
@@ -248,7 +250,7 @@ def test_checkpoint_errors_are_clear(tmp_path: Path) -> None:
 
     env = FakeEnv()
     result = train(env, small_cfg(max_iterations=1), tmp_path, export_spec=env.policy_spec())
-    with pytest.raises(FileNotFoundError, match="model_0.pt"):
+    with pytest.raises(FileNotFoundError, match=r"model_0\.pt"):
         load_checkpoint(tmp_path / "model_9.pt")  # lists what exists
     data = result.checkpoint.read_bytes()
     (tmp_path / "truncated.pt").write_bytes(data[: len(data) // 2])
@@ -269,7 +271,9 @@ def test_exported_policy_spec_errors(tmp_path: Path) -> None:
     runner = make_runner(env, small_cfg(), None)
     export_policy(runner.alg.get_policy(), env.policy_spec(), tmp_path)
     wrong = env.policy_spec() | {"history_length": 5, "obs_names": ["x"]}
-    with pytest.raises(SpecMismatchError, match="policy.json history_length: stored 6 != expected 5") as info:
+    with pytest.raises(
+        SpecMismatchError, match=r"policy\.json history_length: stored 6 != expected 5"
+    ) as info:
         load_exported_policy(tmp_path / "policy.pt", wrong)
     assert "obs_names" in str(info.value)
     (tmp_path / "policy.json").unlink()
@@ -314,10 +318,77 @@ def test_returns_and_advantages_match_hand_computed_gae() -> None:
     alg.compute_returns(obs)
     # Hand-computed GAE, gamma = lambda = 0.5, V = 1 (see the rollout above):
     #   env 0: deltas 0.5 each; A2 = 0.5, A1 = 0.5 + 0.25 * 0.5 = 0.625, A0 = 0.5 + 0.25 * 0.625 = 0.65625
-    #   env 1: A2 = 3 + 0.5 - 1 = 2.5; step 1 is terminal with r = 2.5: A1 = 1.5; A0 = 0.5 + 0.25 * 1.5 = 0.875
+    #   env 1: A2 = 3 + 0.5 - 1 = 2.5; step 1 is terminal with r = 2.5: A1 = 1.5; A0 = 0.5 + 0.25 * 1.5 =
+    # 0.875
     expected_returns = torch.tensor([[1.65625, 1.875], [1.625, 2.5], [1.5, 3.5]])
     torch.testing.assert_close(alg.storage.returns.squeeze(-1), expected_returns)
     advantages = expected_returns - 1.0
     normalised = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     torch.testing.assert_close(alg.storage.advantages.squeeze(-1), normalised)
     torch.testing.assert_close(alg.storage.observations[HIO_TARGET_KEY], torch.stack(targets))
+
+
+def _distributed_worker(rank: int, world_size: int, port: int, out_dir: str) -> None:
+    """One rank of a two-process CPU (gloo) PPO update; reports its encoder and policy parameters."""
+    import os
+
+    import torch.distributed as dist
+
+    from legged_thermal.learning.runner import make_train_cfg
+
+    os.environ |= {"MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port)}
+    dist.init_process_group("gloo", rank=rank, world_size=world_size)
+    try:
+        torch.manual_seed(rank)  # different initial weights and rollouts on each rank
+        env = FakeEnv(num_envs=8, seed=rank)
+        cfg = make_train_cfg(small_cfg())
+        cfg["multi_gpu"] = {"global_rank": rank, "local_rank": rank, "world_size": world_size}
+        alg = HIOPPO.construct_algorithm(env.get_observations(), env, cfg, "cpu")
+        alg.broadcast_parameters()
+        obs = env.get_observations()
+        for _ in range(cfg["num_steps_per_env"]):
+            with torch.inference_mode():
+                obs, rewards, dones, extras = env.step(alg.act(obs))
+                alg.process_env_step(obs, rewards, dones, extras)
+        alg.compute_returns(obs)
+        alg.update()
+        torch.save(alg.actor.state_dict(), Path(out_dir) / f"rank{rank}.pt")
+    finally:
+        dist.destroy_process_group()
+
+
+def test_multi_process_update_keeps_encoder_in_sync(tmp_path: Path) -> None:
+    """rsl-rl's distributed path (WORLD_SIZE > 1), gloo on CPU: ranks see different data, weights agree."""
+    import socket
+
+    import torch.multiprocessing as mp
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    context = mp.get_context("spawn")
+    processes = [
+        context.Process(target=_distributed_worker, args=(r, 2, port, str(tmp_path))) for r in range(2)
+    ]
+    for p in processes:
+        p.start()
+    for p in processes:
+        p.join(timeout=180)
+        assert p.exitcode == 0
+    results = [torch.load(tmp_path / f"rank{r}.pt") for r in range(2)]
+    for key, value in results[0].items():
+        torch.testing.assert_close(results[1][key], value, msg=f"{key} differs between ranks")
+    assert any(k.startswith("encoder.") for k in results[0])
+
+
+def test_plain_mlp_actor_when_hio_disabled(tmp_path: Path) -> None:
+    env = FakeEnv()
+    cfg = TrainConfig(hio=HIOConfig(enabled=False), runner=small_cfg(max_iterations=1).runner)
+    result = train(env, cfg, tmp_path, export_spec=env.policy_spec())
+    module, spec = load_exported_policy(result.policy, env.policy_spec())
+    assert not spec["has_encoder"]
+    history = torch.randn(4, HISTORY * FRAME)
+    with torch.no_grad():
+        expected = result.runner.alg.get_policy()(TensorDict({"policy": history}, batch_size=[4]))
+    torch.testing.assert_close(module(history), expected)
+    make_runner(env, cfg, None).load(result.checkpoint)

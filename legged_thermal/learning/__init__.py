@@ -1,8 +1,10 @@
-"""Learning: the HIO encoder, the rsl-rl actor and PPO that use it, checkpoints, export and the training runner.
+"""Learning: the HIO encoder, the rsl-rl actor and PPO that use it, checkpoints, export and the training
+runner.
 
 Modules (rsl-rl 5.5.1):
 
-- ``hio``: :class:`HIOEncoder` (history -> velocity estimate + latent), its SwAV/velocity losses and optimiser.
+- ``hio``: :class:`HIOEncoder` (history -> velocity estimate + latent), its SwAV/velocity losses and
+optimiser.
 - ``models``: :class:`HIOActor`, the rsl-rl actor model that contains the encoder.
 - ``ppo``: :class:`HIOPPO`, PPO that stores the HIO targets and updates the encoder once per mini-batch.
 - ``checkpoint``: atomic saves, loading with clear errors, spec comparison.

@@ -1,6 +1,7 @@
 """Checkpoint files: atomic writes, loading with clear errors, and comparison of policy specs.
 
-A checkpoint is rsl-rl's dict (``actor_state_dict``, ``critic_state_dict``, ``optimizer_state_dict``, ``iter``,
+A checkpoint is rsl-rl's dict (``actor_state_dict``, ``critic_state_dict``, ``optimizer_state_dict``,
+``iter``,
 ``infos``, plus ``hio_optimizer_state_dict`` from HIOPPO) with one more key, ``legged_thermal``, describing
 the model: ``format_version``, ``obs_dims`` (group -> size), ``actor_class`` and the environment's policy
 ``spec``. :func:`load_checkpoint` compares that block with what the caller expects before any state dict is
@@ -78,7 +79,8 @@ def save_checkpoint(path: str | os.PathLike, data: dict[str, Any]) -> Path:
 
 
 def list_checkpoints(run_dir: str | os.PathLike) -> list[Path]:
-    """``model_<iteration>.pt`` files in ``run_dir``, sorted by iteration (empty if the directory is missing)."""
+    """``model_<iteration>.pt`` files in ``run_dir``, sorted by iteration (empty if the directory is
+    missing)."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         return []
@@ -99,7 +101,8 @@ def load_checkpoint(
 
     Args:
         path: The checkpoint file.
-        expected: The ``legged_thermal`` block of the model it is loaded into (see :func:`checkpoint_metadata`);
+        expected: The ``legged_thermal`` block of the model it is loaded into (see
+            :func:`checkpoint_metadata`);
             its keys that the file also has must match. None skips the check.
         map_location: Device for the tensors (as in ``torch.load``).
 
@@ -120,7 +123,8 @@ def load_checkpoint(
         data = torch.load(path, map_location=map_location, weights_only=False)
     except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as error:
         raise CheckpointError(
-            f"{path} is not a legged_thermal checkpoint or is corrupt/truncated ({type(error).__name__}: {error})."
+            f"{path} is not a legged_thermal checkpoint or is corrupt/truncated "
+            f"({type(error).__name__}: {error})."
         ) from error
     if not isinstance(data, dict) or "actor_state_dict" not in data or METADATA_KEY not in data:
         raise CheckpointError(

@@ -2,13 +2,16 @@
 
 Files written by :func:`export_policy` into ``out_dir``:
 
-- ``policy.pt``: TorchScript, ``forward(obs_history (B, H*F)) -> actions (B, 12)``, the deterministic mean; the
+- ``policy.pt``: TorchScript, ``forward(obs_history (B, H*F)) -> actions (B, 12)``, the deterministic mean;
+the
   history is the raw ``policy`` observation (newest frame first); normalisation, when enabled, is inside. An
   HIO export also has ``estimate_velocity(obs_history) -> (B, 3)`` [m/s].
 - ``policy.json``: the environment's ``policy_spec()`` plus ``format_version``, ``obs_dim``, ``has_encoder``.
-- ``policy.onnx``: the same function (input ``obs_history``, output ``actions``), only if ``onnx`` is installed.
+- ``policy.onnx``: the same function (input ``obs_history``, output ``actions``), only if ``onnx`` is
+installed.
 
-rsl-rl's own ``export_policy_to_jit`` copies only ``MLPModel``'s MLP; :class:`HIOActor` overrides ``as_jit`` so
+rsl-rl's own ``export_policy_to_jit`` copies only ``MLPModel``'s MLP; :class:`HIOActor` overrides ``as_jit``
+so
 that it also keeps the encoder, but use this module to get the spec file and the checks.
 """
 
@@ -121,7 +124,8 @@ def load_exported_policy(
     spec = json.loads(spec_path.read_text())
     if spec.get("format_version") != POLICY_FORMAT_VERSION:
         raise SpecMismatchError(
-            f"{spec_path} has format_version {spec.get('format_version')!r}; this code reads {POLICY_FORMAT_VERSION}."
+            f"{spec_path} has format_version {spec.get('format_version')!r}; "
+            f"this code reads {POLICY_FORMAT_VERSION}."
         )
     if expected_spec is not None:
         differences = spec_differences(spec, expected_spec)

@@ -10,10 +10,10 @@ the base linear velocity and a 16-d L2-normalised latent. It is trained, separat
 
 Temperature: HIMLoco (``him_estimator.py``) divides the scores by the temperature,
 ``log_softmax(scores / temperature)``, and so do we: with unit-norm latents and prototypes the scores lie in
-[-1, 1], so a temperature of 3.0 makes the predicted distribution soft. The swapped loss is written as in SwAV:
+[-1, 1], so a temperature of 3.0 makes the predicted distribution soft. The swapped loss is SwAV's,
 ``-0.5 * (mean_b sum_k q_t log p_s + mean_b sum_k q_s log p_t)``. HIMLoco takes ``.mean()`` over batch *and*
 prototypes, i.e. the same quantity divided by the number of prototypes (32); the velocity MSE is unchanged.
-HIMLoco also feeds PPO's adaptive learning rate to this optimiser; we keep the fixed learning rate of the paper.
+HIMLoco also feeds PPO's adaptive learning rate to this optimiser; we keep the paper's fixed rate.
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ class HIOHistoryEncoder(nn.Module):
 class HIOEncoder(nn.Module):
     """History encoder with its training-only parts (target MLP, prototypes) and its own Adam optimiser.
 
-    ``forward`` is what the policy uses; ``update`` runs one optimisation step of the HIO losses. The optimiser is
+    ``forward`` is what the policy uses; ``update`` runs one optimisation step of the HIO losses. The
+    optimiser is
     an attribute, not a submodule, so the module's ``state_dict`` holds weights only; save
     ``optimizer.state_dict()`` separately (:class:`legged_thermal.learning.ppo.HIOPPO` does).
     """
@@ -184,11 +185,13 @@ class HIOEncoder(nn.Module):
 
         Args:
             obs_history: Histories, newest first, shape (B, history_length * frame_dim).
-            next_frame: The proprioceptive frame of the next step (pre-reset at episode ends), shape (B, frame_dim).
+            next_frame: The proprioceptive frame of the next step (pre-reset at episode ends), shape (B,
+                frame_dim).
             next_velocity: True base velocity of the next step in observation units, shape (B, 3).
 
         Returns:
-            ``vel_mse`` and ``swap`` (the two losses) and ``vel_error`` (mean L2 error of the estimate, no grad).
+            ``vel_mse`` and ``swap`` (the two losses) and ``vel_error`` (mean L2 error of the estimate, no
+            grad).
         """
         velocity, latent_source = self.history_encoder(obs_history)
         latent_target = F.normalize(

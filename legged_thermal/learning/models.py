@@ -64,7 +64,8 @@ class HIOActor(MLPModel):
             output_dim: Number of actions (12).
             hidden_dims: Policy MLP hidden sizes.
             activation: Activation of both MLPs.
-            obs_normalization: Normalise the whole history with running statistics (encoder and policy see it).
+            obs_normalization: Normalise the whole history with running statistics (encoder and policy see
+                it).
             distribution_cfg: rsl-rl distribution config, e.g. ``{"class_name": "...GaussianDistribution"}``.
             frame_dim: Size of one proprioceptive frame (57).
             history_length: Frames in the history (6), newest first.
@@ -79,7 +80,8 @@ class HIOActor(MLPModel):
             encoder_max_grad_norm: Encoder gradient-norm clip.
             velocity_obs_scale: Factor from m/s to the velocity's observation units (for logging in m/s).
         """
-        # Plain ints may be set before nn.Module.__init__; MLPModel.__init__ calls _get_latent_dim() which needs them
+        # Plain ints may be set before nn.Module.__init__; MLPModel.__init__ calls _get_latent_dim() which
+        # needs them
         self.frame_dim = frame_dim
         self.velocity_dim = velocity_dim
         self.latent_dim = latent_dim
@@ -95,7 +97,8 @@ class HIOActor(MLPModel):
         )
         if self.obs_dim != frame_dim * history_length:
             raise ValueError(
-                f"HIOActor: the '{obs_set}' observation set {self.obs_groups} has {self.obs_dim} entries, expected "
+                f"HIOActor: the '{obs_set}' observation set {self.obs_groups} has {self.obs_dim} entries, "
+                "expected "
                 f"history_length * frame_dim = {history_length} * {frame_dim} = {frame_dim * history_length}."
             )
         if self.distribution is None:
@@ -125,7 +128,8 @@ class HIOActor(MLPModel):
     def get_latent(
         self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state: HiddenState = None
     ) -> torch.Tensor:
-        """MLP input [current frame, velocity estimate, latent], shape (B, frame_dim + velocity_dim + latent_dim)."""
+        """MLP input [current frame, velocity estimate, latent], shape (B, frame_dim + velocity_dim +
+        latent_dim)."""
         history = self.encoder_input(obs)
         with torch.no_grad():  # PPO must not train the encoder
             velocity, latent = self.encoder(history)

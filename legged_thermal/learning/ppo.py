@@ -3,7 +3,8 @@
 Use it as ``algorithm: {"class_name": "legged_thermal.learning.ppo:HIOPPO", ...}`` with an
 :class:`~legged_thermal.learning.models.HIOActor`. Per environment step it stores the HIO targets (next frame
 and true next velocity, taken from ``extras["critic_pre_reset"]`` so that terminated envs use their pre-reset
-observation) as an extra observation group of the rollout storage; per PPO mini-batch it first takes one encoder
+observation) as an extra observation group of the rollout storage; per PPO mini-batch it first takes one
+encoder
 step on that mini-batch (as HIMLoco does) and then lets rsl-rl's PPO step run unchanged.
 
 Multi-GPU (``WORLD_SIZE > 1``): the encoder's gradients are averaged across ranks with rsl-rl's own
@@ -73,7 +74,8 @@ class HIOPPO(PPO):
     """PPO whose actor contains an HIO encoder trained by its own optimiser, once per PPO mini-batch.
 
     ``update()`` returns rsl-rl's losses plus ``hio_vel_mse``, ``hio_swap`` (the two HIO losses) and
-    ``hio_vel_error_mps`` (mean L2 error of the velocity estimate [m/s]); the runner logs them as ``Loss/<key>``.
+    ``hio_vel_error_mps`` (mean L2 error of the velocity estimate [m/s]); the runner logs them as
+    ``Loss/<key>``.
     """
 
     actor: HIOActor
@@ -126,7 +128,8 @@ class HIOPPO(PPO):
         if CRITIC_PRE_RESET_KEY not in extras:
             raise KeyError(
                 f"HIOPPO needs extras['{CRITIC_PRE_RESET_KEY}'] (N, critic_dim) from env.step(): the critic "
-                "observation before resets, whose [:frame_dim] and [frame_dim:frame_dim+3] are the HIO targets."
+                "observation before resets, whose [:frame_dim] and [frame_dim:frame_dim+3] are the HIO "
+                "targets."
             )
         end = self._raw_actor.frame_dim + self._raw_actor.velocity_dim
         target = extras[CRITIC_PRE_RESET_KEY][:, :end].to(self.device)

@@ -1,7 +1,9 @@
 """Training configuration, the rsl-rl runner with atomic checkpoints and per-iteration hooks, and ``train()``.
 
-``train(env, cfg, log_dir, resume_from=..., export_spec=env.policy_spec())`` is the whole training entry point:
-it builds the runner from :func:`make_train_cfg`, resumes if asked, runs ``learn`` for the iterations that remain
+``train(env, cfg, log_dir, resume_from=..., export_spec=env.policy_spec())`` is the whole training entry
+point:
+it builds the runner from :func:`make_train_cfg`, resumes if asked, runs ``learn`` for the iterations that
+remain
 up to ``cfg.runner.max_iterations``, and exports the policy to ``log_dir/exported/``.
 
 What the runner needs from the environment (an ``rsl_rl.env.VecEnv``): ``num_envs``, ``num_actions``,
@@ -11,7 +13,8 @@ true base velocity in observation units, ...); ``step()`` whose extras hold ``ti
 and, with HIO, ``critic_pre_reset`` (N, critic_dim).
 
 Iteration numbers: rsl-rl writes ``iter`` = the last *completed* iteration into ``model_<iter>.pt`` but its
-``load`` restarts at that same iteration, running it twice. :class:`HIORunner` keeps the file format and resumes
+``load`` restarts at that same iteration, running it twice. :class:`HIORunner` keeps the file format and
+resumes
 at ``iter + 1``; outside ``learn``, ``current_learning_iteration`` is the next iteration to run.
 """
 
@@ -60,7 +63,8 @@ __all__ = [
 ]
 
 IterationCallback = Callable[[int, dict[str, float]], None]
-"""``on_iteration(iteration, scalars)``: the scalars rsl-rl logged this iteration, by tag (``Train/mean_reward``,
+"""``on_iteration(iteration, scalars)``: the scalars rsl-rl logged this iteration, by tag
+(``Train/mean_reward``,
 ``Loss/hio_vel_mse``, ``Perf/total_fps``, ``thermal/max_temperature`` ...)."""
 
 HIO_ACTOR_CLASS = "legged_thermal.learning.models:HIOActor"
@@ -129,7 +133,8 @@ class HIOConfig:
     max_grad_norm: float = 10.0
     """Encoder gradient-norm clip."""
     velocity_obs_scale: float = 2.0
-    """Observation scale of the base velocity (obs = scale * v [m/s]); only converts the logged error to m/s."""
+    """Observation scale of the base velocity (obs = scale * v [m/s]); only converts the logged error to
+    m/s."""
 
 
 @dataclass(frozen=True)
@@ -244,7 +249,8 @@ def make_train_cfg(cfg: TrainConfig) -> dict[str, Any]:
 
 
 class _IterationLogger(Logger):
-    """rsl-rl's logger that also hands each iteration's scalars to a callback and can print one line instead."""
+    """rsl-rl's logger that also hands each iteration's scalars to a callback and can print one line
+    instead."""
 
     def __init__(
         self,
@@ -271,7 +277,8 @@ class _IterationLogger(Logger):
                 scalars[tag] = float(value)
             return add_scalar(tag, value, global_step, *a, **k)
 
-        # Shadow the bound method on this instance only, so the writer's class (isinstance checks) is unchanged
+        # Shadow the bound method on this instance only, so the writer's class (isinstance checks) is
+        # unchanged
         writer.add_scalar = record  # type: ignore[method-assign]
         try:
             quiet = self.console != "rsl"
@@ -303,7 +310,8 @@ class _IterationLogger(Logger):
 
 
 class HIORunner(OnPolicyRunner):
-    """rsl-rl's ``OnPolicyRunner`` with atomic, self-describing checkpoints, correct resume and an iteration hook.
+    """rsl-rl's ``OnPolicyRunner`` with atomic, self-describing checkpoints, correct resume and an iteration
+    hook.
 
     Works with any actor/algorithm rsl-rl accepts (HIO or plain MLP).
     """
@@ -384,7 +392,8 @@ class HIORunner(OnPolicyRunner):
 
         Args:
             path: Checkpoint file.
-            load_cfg: What to load, as in rsl-rl (``actor``, ``critic``, ``optimizer``, ``iteration``); None = all.
+            load_cfg: What to load, as in rsl-rl (``actor``, ``critic``, ``optimizer``, ``iteration``); None
+                = all.
             strict: Strict state-dict loading.
             map_location: Device of the loaded tensors; defaults to the runner's device.
 
@@ -468,9 +477,11 @@ def train(
         env: The vectorised environment.
         cfg: The training configuration (written to ``log_dir/train_config.json``).
         log_dir: Run directory.
-        resume_from: Checkpoint to continue from (weights, optimiser states, learning rate, encoder, iteration);
+        resume_from: Checkpoint to continue from (weights, optimiser states, learning rate, encoder,
+            iteration);
             e.g. ``latest_checkpoint(old_run_dir)``.
-        export_spec: The env's ``policy_spec()``: stored in checkpoints and written to ``exported/policy.json``.
+        export_spec: The env's ``policy_spec()``: stored in checkpoints and written to
+            ``exported/policy.json``.
         on_iteration: ``on_iteration(iteration, scalars)`` after every iteration.
         device: Torch device; defaults to ``env.device``.
     """
@@ -501,7 +512,7 @@ def train(
 def _check_observations(env: VecEnv, hio: HIOConfig) -> None:
     """Raise a clear error if the env's observation groups do not have the sizes ``hio`` describes."""
     obs = env.get_observations()
-    missing = [group for group in ("policy", "critic") if group not in obs.keys()]
+    missing = [group for group in ("policy", "critic") if group not in obs]
     if missing:
         raise ValueError(
             f"The environment's observations lack the groups {missing}; it has {list(obs.keys())}."

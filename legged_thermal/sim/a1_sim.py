@@ -186,6 +186,8 @@ class A1Sim:
         template.default_shape_cfg.gap = 0.0
         template.default_shape_cfg.margin = 0.0
         template.add_mjcf(str(a1_mjcf_path()), enable_self_collisions=False)
+        if self.terrain is not None:
+            self._trunk_box_to_capsule(template)
 
         builder = newton.ModelBuilder(gravity=(0.0, 0.0, cfg.gravity))
         newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
@@ -214,6 +216,24 @@ class A1Sim:
         joint_q[:, 7:19] = default_joint_pos().numpy()
         model.joint_q.assign(joint_q.reshape(-1))
         return model
+
+    def _trunk_box_to_capsule(self, template) -> None:
+        """Replace the trunk box collider by a capsule along x (heightfield terrain only).
+
+        MuJoCo-Warp 3.17's box-heightfield collision returns spurious deep contacts with downward
+        normals (checked against MuJoCo C on the same scene), which launch a fallen robot; capsule-
+        and sphere-heightfield contacts are sound. The capsule (radius 0.05 m, total length 0.25 m)
+        spans the box's length and approximates its 0.08 x 0.114 m cross-section.
+        """
+        wp = self._wp
+        index = next(i for i, lbl in enumerate(template.shape_label) if lbl.split("/")[-1] == "trunk")
+        radius, half_length = 0.05, 0.125 - 0.05
+        template.shape_type[index] = self._newton.GeoType.CAPSULE
+        template.shape_scale[index] = wp.vec3(radius, half_length, 0.0)
+        position = wp.transform_get_translation(template.shape_transform[index])
+        z_to_x = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), 0.5 * np.pi)
+        template.shape_transform[index] = wp.transform(position, z_to_x)
+        template.shape_collision_radius[index] = radius + half_length
 
     def _init_buffers(self, record_substeps: bool) -> None:
         wp, n, dec = self._wp, self.num_envs, self.cfg.decimation
