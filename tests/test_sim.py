@@ -89,6 +89,23 @@ def test_free_fall_lands_on_feet_and_carries_weight(sim: A1Sim) -> None:
     assert ids.numel() == NUM_ENVS
 
 
+def test_fallen_robot_reports_trunk_contact(sim: A1Sim) -> None:
+    ids = fresh(sim)
+    upside_down = torch.tensor([[1.0, 0.0, 0.0, 0.0]]).repeat(NUM_ENVS, 1)  # 180 deg about x, (x, y, z, w)
+    sim.reset_envs(
+        ids[:2],
+        sim.default_joint_pos.expand(2, -1),
+        torch.zeros(2, 12),
+        base_pos=torch.tensor([[0.0, 0.0, 0.15]]).repeat(2, 1),
+        base_quat=upside_down[:2],
+    )
+    assert torch.allclose(sim.projected_gravity_b[:2], torch.tensor([0.0, 0.0, 1.0]), atol=1e-6)
+    hold(sim, 50)
+    assert sim.trunk_contact.tolist() == [True, True, False, False]
+    assert (sim.trunk_contact_force[:2, 2] > 0.5 * 12.453 * 9.81).all()  # the trunk carries the robot
+    assert not sim.foot_contact[:2].any()
+
+
 def test_torque_rms_matches_hand_computation(sim: A1Sim) -> None:
     fresh(sim)
     gen = torch.Generator().manual_seed(1)
@@ -116,7 +133,7 @@ def test_payload_increases_standing_torques(sim: A1Sim) -> None:
     thigh_calf = [1, 2, 4, 5, 7, 8, 10, 11]
     loaded = sim.torque_rms[:2, thigh_calf].sum(dim=1)
     nominal = sim.torque_rms[2:, thigh_calf].sum(dim=1)
-    assert (loaded.min() > 1.1 * nominal.max()), (loaded, nominal)
+    assert loaded.min() > 1.1 * nominal.max(), (loaded, nominal)
     support = sim.foot_contact_force.sum(dim=1)[:, 2]
     assert torch.allclose(support, sim.total_mass * 9.81, rtol=0.15)
     # A forward CoM offset loads the front legs more.
@@ -133,7 +150,15 @@ def test_reset_subset_leaves_others_untouched(sim: A1Sim) -> None:
     keep = torch.tensor([0, 2, 3])
     snapshot = {
         name: getattr(sim, name)[keep].clone()
-        for name in ("base_pos", "base_quat", "joint_pos", "joint_vel", "base_lin_vel_w", "foot_pos_w", "torque_rms")
+        for name in (
+            "base_pos",
+            "base_quat",
+            "joint_pos",
+            "joint_vel",
+            "base_lin_vel_w",
+            "foot_pos_w",
+            "torque_rms",
+        )
     }
     new_pose = sim.default_joint_pos + 0.05
     sim.reset_envs(
@@ -235,6 +260,16 @@ def test_heightfield_terrain_stands() -> None:
     hold(sim, 60)
     ground = sim.terrain_height(sim.base_pos[:, :2])
     assert ((sim.base_pos[:, 2] - ground > 0.22) & (sim.base_pos[:, 2] - ground < 0.40)).all()
-    assert sim.foot_contact.all()
+    assert sim.foot_contact.all() and not sim.trunk_contact.any()
     support = sim.foot_contact_force.sum(dim=1)[:, 2]
     assert torch.allclose(support, sim.total_mass * 9.81, rtol=0.15)
+    # A fallen robot rests on its trunk collider (a capsule on heightfields), without being launched.
+    upside_down = torch.tensor([[1.0, 0.0, 0.0, 0.0]]).repeat(2, 1)
+    base_pos = torch.tensor([[0.0, 0.0, 0.15]]).repeat(2, 1)
+    sim.reset_envs(
+        torch.arange(2), sim.default_joint_pos.expand(2, -1), torch.zeros(2, 12), base_pos, upside_down
+    )
+    hold(sim, 50)
+    assert sim.trunk_contact.all()
+    assert ((sim.base_pos - sim.env_origins)[:, :2].norm(dim=-1) < 0.3).all()
+    assert (sim.base_lin_vel_w.norm(dim=-1) < 0.5).all()

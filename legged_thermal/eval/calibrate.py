@@ -81,7 +81,9 @@ def minutes_to_protection_grid(
     return first.view(g, n).numpy()
 
 
-def interpolate_coefficient(grid: tuple[float, ...], median_minutes: np.ndarray, target: float) -> float | None:
+def interpolate_coefficient(
+    grid: tuple[float, ...], median_minutes: np.ndarray, target: float
+) -> float | None:
     """The Joule coefficient whose median time to protection is ``target`` (log-linear), or None."""
     for i in range(len(grid) - 1):
         a, b = median_minutes[i], median_minutes[i + 1]
@@ -170,8 +172,13 @@ def main(argv: list[str] | None = None) -> int:
         "grid": [round(g, 4) for g in DEFAULT_GRID],
         "median_minutes": [None if not np.isfinite(m) else round(float(m), 3) for m in median],
         "policy": args.policy,
-        "scenario": {"payload_kg": args.payload, "vx": args.vx, "ambient_C": args.ambient,
-                     "init_temp_C": args.init_temp, "num_envs": args.num_envs},
+        "scenario": {
+            "payload_kg": args.payload,
+            "vx": args.vx,
+            "ambient_C": args.ambient,
+            "init_temp_C": args.init_temp,
+            "num_envs": args.num_envs,
+        },
     }
     print(f"calibrated Joule coefficient: {result['joule_coeff']} W/Nm^2 for {args.target_minutes:g} min")
     if args.write and k is not None:

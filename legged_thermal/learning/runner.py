@@ -27,6 +27,7 @@ import io
 import json
 import os
 import random
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -173,6 +174,9 @@ class RunnerConfig:
     """rsl-rl log writer: ``"tensorboard"`` or a class path (``"WandbLogWriter"`` ...)."""
     run_name: str = ""
     """Shown by rsl-rl's logger."""
+    max_minutes: float = 0.0
+    """Wall-clock budget of this command [min]: after the iteration that exceeds it, save and stop (resume
+    later with ``--resume``); 0 = none. Lets a long run be split across commands of a few minutes each."""
     init_at_random_ep_len: bool = True
     """Randomise the initial episode lengths (spreads resets over time)."""
     check_for_nan: bool = True
@@ -248,6 +252,14 @@ def make_train_cfg(cfg: TrainConfig) -> dict[str, Any]:
     }
 
 
+class TimeBudgetReached(Exception):
+    """Raised by the logger after the iteration that used up ``RunnerConfig.max_minutes``."""
+
+    def __init__(self, iteration: int) -> None:
+        super().__init__(f"time budget reached after iteration {iteration}")
+        self.iteration = iteration
+
+
 class _IterationLogger(Logger):
     """rsl-rl's logger that also hands each iteration's scalars to a callback and can print one line
     instead."""
@@ -264,6 +276,7 @@ class _IterationLogger(Logger):
         self.console = console
         self.console_keys = tuple(console_keys)
         self.on_iteration = on_iteration
+        self.deadline: float | None = None
 
     def log(self, it: int, start_it: int, total_it: int, *args: Any, **kwargs: Any) -> None:
         """Log as rsl-rl does, recording every ``add_scalar``; then print and call back."""
@@ -290,6 +303,8 @@ class _IterationLogger(Logger):
             print(self._line(it, start_it, total_it, scalars), flush=True)
         if self.on_iteration is not None:
             self.on_iteration(it, scalars)
+        if self.deadline is not None and time.monotonic() > self.deadline:
+            raise TimeBudgetReached(it)
 
     def _line(self, it: int, start_it: int, total_it: int, scalars: dict[str, float]) -> str:
         done = it + 1 - start_it
@@ -359,15 +374,28 @@ class HIORunner(OnPolicyRunner):
         self.checkpoint_metadata = checkpoint_metadata(obs_dims, actor_class, policy_spec)
         self._in_learn = False
 
-    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
-        """Run ``num_learning_iterations`` iterations from ``current_learning_iteration`` (none if <= 0)."""
+    def learn(
+        self, num_learning_iterations: int, init_at_random_ep_len: bool = False, *, max_minutes: float = 0.0
+    ) -> None:
+        """Run ``num_learning_iterations`` iterations from ``current_learning_iteration`` (none if <= 0).
+
+        With ``max_minutes`` > 0, stop after the iteration that exceeds that wall time, with a checkpoint.
+        """
         if num_learning_iterations <= 0:
             return
         self._in_learn = True
+        self.logger.deadline = time.monotonic() + 60.0 * max_minutes if max_minutes > 0 else None
         try:
             super().learn(num_learning_iterations, init_at_random_ep_len)
+        except TimeBudgetReached as stop:
+            self.current_learning_iteration = stop.iteration
+            if self.logger.log_dir is not None:
+                self.save(os.path.join(self.logger.log_dir, f"model_{stop.iteration}.pt"))
+                self.logger.stop_logging_writer()
+            print(f"{stop}: {max_minutes:g} min; continue with --resume", flush=True)
         finally:
             self._in_learn = False
+            self.logger.deadline = None
         # rsl-rl leaves the index of the last iteration run; make it the next one to run again
         self.current_learning_iteration += 1
 
@@ -494,7 +522,11 @@ def train(
     if resume_from is not None:
         runner.load(resume_from)
     first = runner.current_learning_iteration
-    runner.learn(cfg.runner.max_iterations - first, init_at_random_ep_len=cfg.runner.init_at_random_ep_len)
+    runner.learn(
+        cfg.runner.max_iterations - first,
+        init_at_random_ep_len=cfg.runner.init_at_random_ep_len,
+        max_minutes=cfg.runner.max_minutes,
+    )
     checkpoint = policy = None
     if is_main:
         ran = runner.current_learning_iteration > first
@@ -528,3 +560,16 @@ def _check_observations(env: VecEnv, hio: HIOConfig) -> None:
             f"obs['critic'] has {obs['critic'].shape[-1]} entries; HIO needs at least frame_dim + 3 = "
             f"{hio.frame_dim + 3} (frame, then the true base velocity)."
         )
+
+
+def load_inference_policy(
+    env: VecEnv, cfg: TrainConfig, checkpoint: str | os.PathLike, *, device: str | None = None
+) -> torch.nn.Module:
+    """The deterministic policy of ``checkpoint``: a module mapping the ``policy`` history to actions.
+
+    It is the module that the TorchScript export would contain (encoder included), not yet scripted.
+    """
+    runner = make_runner(env, cfg, None, device)
+    runner.load(checkpoint)
+    runner.alg.eval_mode()
+    return runner.alg.get_policy().as_jit().to(device or str(env.device)).eval()

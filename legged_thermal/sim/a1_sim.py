@@ -149,6 +149,7 @@ class A1Sim:
             nconmax=cfg.nconmax,
             njmax=cfg.njmax,
             use_mujoco_contacts=True,
+            kinematic_switchable_roots=False,  # no unused per-world weld constraints
         )
         # Convergence notices ("solver iterations limit reached") are expected at a small iteration cap;
         # keep the genuine capacity-overflow warnings.
@@ -165,9 +166,13 @@ class A1Sim:
 
         # --- initial state, warm-up (kernel compilation, lazy solver buffers), graph capture ----
         all_envs = torch.arange(n, device=self.device)
-        self.reset_envs(all_envs, self.default_joint_pos.expand(n, -1), torch.zeros(n, 12, device=self.device))
+        self.reset_envs(
+            all_envs, self.default_joint_pos.expand(n, -1), torch.zeros(n, 12, device=self.device)
+        )
         self._control_step()
-        self.reset_envs(all_envs, self.default_joint_pos.expand(n, -1), torch.zeros(n, 12, device=self.device))
+        self.reset_envs(
+            all_envs, self.default_joint_pos.expand(n, -1), torch.zeros(n, 12, device=self.device)
+        )
         self._graph = None
         if cfg.use_cuda_graph and self._wp_device.is_cuda:
             with wp.ScopedCapture(device=self._wp_device) as capture:
@@ -364,7 +369,9 @@ class A1Sim:
     def _control_step(self) -> None:
         wp, k, cfg, n = self._wp, self._kernels, self.cfg, self.num_envs
         dev = self._wp_device
-        wp.launch(k.push_targets_kernel, dim=(n, k.NUM_JOINTS), inputs=[self._targets_in, self._history], device=dev)
+        wp.launch(
+            k.push_targets_kernel, dim=(n, k.NUM_JOINTS), inputs=[self._targets_in, self._history], device=dev
+        )
         log = self._log if self._log is not None else [None, None, None]
         for substep in range(cfg.decimation):
             wp.launch(
@@ -499,7 +506,11 @@ class A1Sim:
         self._world_mask_t[ids] = True
         self.solver.reset(self.state_0, self._world_mask, flags=0)
         self._newton.eval_fk(
-            self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=self._world_mask[: self.num_envs]
+            self.model,
+            self.state_0.joint_q,
+            self.state_0.joint_qd,
+            self.state_0,
+            mask=self._world_mask[: self.num_envs],
         )
         self._update_derived(contacts=False)
 
