@@ -27,7 +27,7 @@ from legged_thermal.thermal import ThermalNetwork, load_thermal_params
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from legged_thermal.sim import A1Sim, quat_rotate_inverse
+from legged_thermal.sim.a1_sim import A1Sim, quat_rotate_inverse
 
 FRAME_DIM = 57
 CRITIC_DIM = FRAME_DIM + 6

@@ -19,7 +19,7 @@ from typing import Any
 
 
 def _device_name(device: str) -> str:
-    import torch  # noqa: PLC0415
+    import torch
 
     if device.startswith("cuda"):
         return torch.cuda.get_device_name(torch.device(device))
@@ -27,8 +27,8 @@ def _device_name(device: str) -> str:
 
 
 def _synchronize(device: str) -> None:
-    import torch  # noqa: PLC0415
-    import warp as wp  # noqa: PLC0415
+    import torch
+    import warp as wp
 
     if device.startswith("cuda"):
         wp.synchronize_device(device)
@@ -36,7 +36,7 @@ def _synchronize(device: str) -> None:
 
 
 def _versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+    from importlib.metadata import PackageNotFoundError, version
 
     out = {}
     for package in ("newton", "warp-lang", "mujoco-warp", "mujoco", "torch"):
@@ -49,9 +49,9 @@ def _versions() -> dict[str, str]:
 
 def bench_physics(args: argparse.Namespace) -> dict[str, Any]:
     """Bare simulator: random PD targets (default pose + uniform +-0.2 rad, new every step, on device)."""
-    import torch  # noqa: PLC0415
+    import torch
 
-    from legged_thermal.sim import A1Sim, SimConfig  # noqa: PLC0415
+    from legged_thermal.sim import A1Sim, SimConfig
 
     cfg = SimConfig(terrain=args.terrain, use_cuda_graph=not args.no_graph)
     t0 = time.perf_counter()

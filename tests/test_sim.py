@@ -45,11 +45,14 @@ def test_layout_and_conventions(sim: A1Sim) -> None:
     assert sim.joint_pos.shape == (NUM_ENVS, 12) and sim.base_quat.shape == (NUM_ENVS, 4)
     assert sim.foot_pos_w.shape == (NUM_ENVS, 4, 3) and sim.body_pos_w.shape == (NUM_ENVS, 13, 3)
     assert torch.allclose(sim.total_mass, torch.full((NUM_ENVS,), 12.453), atol=1e-3)
+    limits = torch.tensor([[-0.802851, 0.802851], [-1.0472, 4.18879], [-2.69653, -0.916298]]).repeat(4, 1)
+    assert torch.allclose(sim.joint_limits, limits, atol=1e-5)
     fresh(sim)
-    # Right after a reset: identity orientation in (x, y, z, w) order, gravity straight down in the base frame.
+    # Right after a reset: identity orientation in (x, y, z, w) order, gravity straight down in the base.
     assert torch.allclose(sim.base_quat, torch.tensor([0.0, 0.0, 0.0, 1.0]).expand(NUM_ENVS, 4))
     assert torch.allclose(sim.projected_gravity_b, torch.tensor([0.0, 0.0, -1.0]).expand(NUM_ENVS, 3))
     assert torch.allclose(sim.base_pos, sim.env_origins + torch.tensor([0.0, 0.0, CFG.base_init_height]))
+    assert torch.allclose(sim.base_height, torch.full((NUM_ENVS,), CFG.base_init_height))
     # Spawn grid is centred and spaced by env_spacing.
     assert torch.allclose(sim.env_origins[:, :2].mean(0), torch.zeros(2), atol=1e-6)
     assert torch.isclose(sim.env_origins[1, 0] - sim.env_origins[0, 0], torch.tensor(CFG.env_spacing))
@@ -259,7 +262,8 @@ def test_heightfield_terrain_stands() -> None:
     assert torch.allclose(sim.env_origins[:, 2], sim.terrain_height(sim.env_origins[:, :2]), atol=1e-5)
     hold(sim, 60)
     ground = sim.terrain_height(sim.base_pos[:, :2])
-    assert ((sim.base_pos[:, 2] - ground > 0.22) & (sim.base_pos[:, 2] - ground < 0.40)).all()
+    assert torch.allclose(sim.base_height, sim.base_pos[:, 2] - ground)
+    assert ((sim.base_height > 0.22) & (sim.base_height < 0.40)).all()
     assert sim.foot_contact.all() and not sim.trunk_contact.any()
     support = sim.foot_contact_force.sum(dim=1)[:, 2]
     assert torch.allclose(support, sim.total_mass * 9.81, rtol=0.15)

@@ -17,7 +17,7 @@ __all__ = ["A1Sim", "SimConfig"]
 
 def __getattr__(name: str):
     if name == "A1Sim":
-        from legged_thermal.sim.a1_sim import A1Sim  # noqa: PLC0415
+        from legged_thermal.sim.a1_sim import A1Sim
 
         return A1Sim
     raise AttributeError(f"module 'legged_thermal.sim' has no attribute {name!r}")

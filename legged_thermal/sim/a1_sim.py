@@ -50,7 +50,10 @@ def a1_mjcf_path() -> Path:
 
 
 def default_joint_pos() -> torch.Tensor:
-    """Default standing pose [rad], (12,): hip -0.1 right / +0.1 left, thigh 0.8 front / 1.0 rear, calf -1.5."""
+    """Default standing pose [rad], (12,) on the CPU.
+
+    Hip -0.1 right / +0.1 left, thigh 0.8 front / 1.0 rear, calf -1.5.
+    """
     pose = []
     for leg in ("FR", "FL", "RR", "RL"):
         pose += [0.1 if leg[1] == "L" else -0.1, 0.8 if leg[0] == "F" else 1.0, -1.5]
@@ -91,10 +94,10 @@ class A1Sim:
         seed: int = 0,
         record_substeps: bool = False,
     ) -> None:
-        import newton  # noqa: PLC0415  (heavy imports stay out of module import time)
-        import warp as wp  # noqa: PLC0415
+        import newton  # heavy imports stay out of module import time
+        import warp as wp
 
-        from legged_thermal.sim import kernels  # noqa: PLC0415
+        from legged_thermal.sim import kernels
 
         self._wp, self._newton, self._kernels = wp, newton, kernels
         wp.init()
@@ -105,8 +108,11 @@ class A1Sim:
             self.device = torch.device("cuda", torch.cuda.current_device())
         self._wp_device = wp.device_from_torch(self.device)
         self.joint_names = list(JOINT_NAMES)
+        """The 12 joint names: FR, FL, RR, RL x (hip, thigh, calf)."""
         self.foot_names = list(FOOT_NAMES)
+        """Foot geom names FR_foot, FL_foot, RR_foot, RL_foot (order of the foot tensors)."""
         self.default_joint_pos = default_joint_pos().to(self.device)
+        """(12,) default standing pose [rad]."""
         n = num_envs
 
         # --- spawn points and terrain ----------------------------------------------------------
@@ -138,6 +144,12 @@ class A1Sim:
         """Names of the 13 bodies of a world: trunk, then FR/FL/RR/RL x (hip, thigh, calf)."""
         assert self._coords_per_world == 19 and self._dofs_per_world == 18, "unexpected A1 model layout"
         assert labels[0] == "trunk" and labels[3] == "FR_calf" and labels[12] == "RL_calf", labels
+        limits = [
+            getattr(model, f"joint_limit_{side}").numpy()[6 : self._dofs_per_world]
+            for side in ("lower", "upper")
+        ]
+        self.joint_limits = torch.as_tensor(np.stack(limits, axis=1), device=self.device)
+        """(12, 2) joint position limits [rad]: lower, upper (from the MJCF ranges)."""
 
         self.solver = newton.solvers.SolverMuJoCo(
             model,
@@ -184,7 +196,7 @@ class A1Sim:
     # ------------------------------------------------------------------------------------------
 
     def _build_model(self, origins: np.ndarray):
-        newton, wp, cfg = self._newton, self._wp, self.cfg
+        newton, cfg = self._newton, self.cfg
         template = newton.ModelBuilder()
         newton.solvers.SolverMuJoCo.register_custom_attributes(template)
         # MuJoCo-style contacts: no detection envelope beyond touching (fewer, cheaper contacts).
@@ -590,6 +602,13 @@ class A1Sim:
     # ------------------------------------------------------------------------------------------
 
     @property
+    def base_height(self) -> torch.Tensor:
+        """(N,) height of the trunk frame origin above the ground directly below it [m]."""
+        if self.terrain is None:
+            return self.base_pos[:, 2]
+        return self.base_pos[:, 2] - self.terrain_height(self.base_pos[:, :2])
+
+    @property
     def external_force_w(self) -> torch.Tensor:
         """(N, 3) view: the persistent external force on each trunk [N], world frame."""
         return self._body_f[0][:, 0, 0:3]
@@ -615,7 +634,7 @@ class A1Sim:
         return self.thigh_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
 
     def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:
-        """Ground height [m] under world points ``xy`` (..., 2) [m]: bilinear on the heightfield, 0 on a plane.
+        """Ground height [m] under world points ``xy`` (..., 2) [m]: bilinear on the heightfield, 0 on plane.
 
         Points beyond the heightfield take the height of its nearest edge sample.
         """

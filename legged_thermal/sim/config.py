@@ -25,7 +25,7 @@ class SimConfig:
     """Symmetric clip of every joint torque [Nm] (A1 motor peak torque)."""
 
     terrain: str = "plane"
-    """Ground: ``"plane"`` (flat, tests and evaluation) or ``"heightfield"`` (the paper's training terrain)."""
+    """Ground: ``"plane"`` (flat; tests, evaluation) or ``"heightfield"`` (the paper's training terrain)."""
 
     height_noise: float = 0.02
     """Heightfield only: amplitude of the uniform per-vertex height noise, +- this value [m]."""
@@ -52,7 +52,7 @@ class SimConfig:
     """MuJoCo(-Warp) line-search iterations per solver iteration."""
 
     nconmax: int = 24
-    """Contact capacity per world: 4 feet (1 each) + trunk box (<= 8) + 4 thigh capsules (<= 2 each) on a plane."""
+    """Contacts per world on a plane: 4 feet (1 each) + trunk box (<= 8) + 4 thigh capsules (<= 2 each)."""
 
     njmax: int = 128
     """Constraint-row capacity per world: 24 pyramidal contacts x 4 rows + joint-limit rows."""

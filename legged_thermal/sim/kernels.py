@@ -2,7 +2,8 @@
 
 Layout conventions (per world ``w``; 13 bodies, 19 coordinates, 18 DOFs per world):
 ``joint_q[w * 19 + 0:3]`` trunk position, ``[3:7]`` trunk quaternion (x, y, z, w), ``[7:19]`` joint angles;
-``joint_qd[w * 18 + 0:3]`` trunk CoM velocity (world), ``[3:6]`` angular velocity (world), ``[6:18]`` joint speeds.
+``joint_qd[w * 18 + 0:3]`` trunk CoM velocity (world), ``[3:6]`` angular velocity (world),
+``[6:18]`` joint speeds.
 """
 
 from __future__ import annotations
