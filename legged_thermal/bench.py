@@ -11,19 +11,10 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import platform
 import sys
 import time
 from collections.abc import Callable
 from typing import Any
-
-
-def _device_name(device: str) -> str:
-    import torch
-
-    if device.startswith("cuda"):
-        return torch.cuda.get_device_name(torch.device(device))
-    return f"cpu ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
 
 
 def _synchronize(device: str) -> None:
@@ -35,25 +26,52 @@ def _synchronize(device: str) -> None:
         torch.cuda.synchronize(torch.device(device))
 
 
-def _versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
+def _task_config(args: argparse.Namespace) -> Any:
+    """The task's resolved config with the bench's env count (and ``--set`` overrides)."""
+    from legged_thermal.config import build
+    from legged_thermal.envs.config import TaskConfig
+    from legged_thermal.envs.tasks import TASKS
 
-    out = {}
-    for package in ("newton", "warp-lang", "mujoco-warp", "mujoco", "torch"):
-        try:
-            out[package] = version(package)
-        except PackageNotFoundError:
-            out[package] = "missing"
-    return out
+    overrides = [f"env.num_envs={args.num_envs}", f"seed={args.seed}", *args.set]
+    if args.terrain:
+        overrides.append(f'sim.terrain="{args.terrain}"')
+    if args.no_graph:
+        overrides.append("sim.use_cuda_graph=false")
+    return build(TaskConfig, TASKS.get(args.task).files(), overrides)
+
+
+def _gpu_memory_used_gb(device: str) -> float | None:
+    """Memory in use on the GPU by every allocator (torch and Warp) [GB]; None on the CPU."""
+    import torch
+
+    if not device.startswith("cuda"):
+        return None
+    free, total = torch.cuda.mem_get_info(torch.device(device))
+    return (total - free) / 1e9
+
+
+def _header(args: argparse.Namespace, mode: str) -> dict[str, Any]:
+    from legged_thermal.provenance import device_name, git_commit, package_versions
+
+    return {
+        "mode": mode,
+        "device": args.device,
+        "gpu_name": device_name(args.device),
+        "num_envs": args.num_envs,
+        "task": args.task,
+        "git_commit": git_commit(),
+        "versions": package_versions(),
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
 
 
 def bench_physics(args: argparse.Namespace) -> dict[str, Any]:
     """Bare simulator: random PD targets (default pose + uniform +-0.2 rad, new every step, on device)."""
     import torch
 
-    from legged_thermal.sim import A1Sim, SimConfig
+    from legged_thermal.sim import A1Sim
 
-    cfg = SimConfig(terrain=args.terrain, use_cuda_graph=not args.no_graph)
+    cfg = _task_config(args).sim
     t0 = time.perf_counter()
     sim = A1Sim(cfg, args.num_envs, args.device, seed=args.seed)
     _synchronize(args.device)
@@ -77,10 +95,7 @@ def bench_physics(args: argparse.Namespace) -> dict[str, Any]:
     elapsed = time.perf_counter() - t0
 
     return {
-        "mode": "physics",
-        "device": args.device,
-        "gpu_name": _device_name(args.device),
-        "num_envs": args.num_envs,
+        **_header(args, "physics"),
         "steps": args.steps,
         "warmup": args.warmup,
         "env_steps_per_s": args.steps * args.num_envs / elapsed,
@@ -100,12 +115,166 @@ def bench_physics(args: argparse.Namespace) -> dict[str, Any]:
             "nconmax": cfg.nconmax,
             "njmax": cfg.njmax,
         },
-        "versions": _versions(),
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "gpu_memory_used_gb": _gpu_memory_used_gb(args.device),
     }
 
 
-MODES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {"physics": bench_physics}
+def _timed_wrapper(fn: Callable, totals: dict[str, float], name: str, device: str) -> Callable:
+    """``fn`` that adds its synchronised wall time to ``totals[name]`` (for the profile pass only)."""
+
+    def timed(*a: Any, **k: Any) -> Any:
+        _synchronize(device)
+        t0 = time.perf_counter()
+        out = fn(*a, **k)
+        _synchronize(device)
+        totals[name] = totals.get(name, 0.0) + time.perf_counter() - t0
+        return out
+
+    return timed
+
+
+def _profile_env_step(env: Any, actions: Callable[[], Any], steps: int, device: str) -> dict[str, float]:
+    """Where one env step's time goes [ms per step]: physics, thermal, rewards, observations, rest.
+
+    The parts are timed with a device synchronisation around each, so they add up to more than an
+    unprofiled step; this pass is separate from the throughput measurement.
+    """
+    totals: dict[str, float] = {}
+    parts = {
+        "physics": (env.sim, "step"),
+        "thermal": (env.thermal, "step"),
+        "rewards": (env.reward_manager, "compute"),
+        "observations": (env, "_frame"),
+        "resets": (env, "reset_envs"),
+    }
+    originals = {name: getattr(obj, attr) for name, (obj, attr) in parts.items()}
+    for name, (obj, attr) in parts.items():
+        setattr(obj, attr, _timed_wrapper(originals[name], totals, name, device))
+    try:
+        step = _timed_wrapper(env.step, totals, "total", device)
+        for _ in range(steps):
+            step(actions())
+    finally:
+        for obj, attr in parts.values():
+            delattr(obj, attr)  # the instance attribute set above; the method shows through again
+    ms = {name: 1e3 * t / steps for name, t in totals.items()}
+    ms["other"] = ms["total"] - sum(v for k, v in ms.items() if k != "total")
+    return {k: round(v, 3) for k, v in ms.items()}
+
+
+def _make_env(args: argparse.Namespace) -> Any:
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+    return A1ThermalEnv(_task_config(args), device=args.device)
+
+
+def bench_env(args: argparse.Namespace, env: Any = None) -> dict[str, Any]:
+    """Full ``env.step`` with random actions (standard normal, new every step, on device)."""
+    import torch
+
+    t0 = time.perf_counter()
+    env = env or _make_env(args)
+    _synchronize(args.device)
+    setup_s = time.perf_counter() - t0
+    generator = torch.Generator(device=env.device).manual_seed(args.seed)
+    actions = torch.empty(env.num_envs, env.num_actions, device=env.device)
+
+    def sample() -> Any:
+        return actions.normal_(generator=generator)
+
+    with torch.inference_mode():
+        for _ in range(args.warmup):
+            env.step(sample())
+        _synchronize(args.device)
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            env.step(sample())
+        _synchronize(args.device)
+        elapsed = time.perf_counter() - t0
+        profile = _profile_env_step(env, sample, min(args.steps, 50), args.device) if args.profile else None
+    obs = env.get_observations()
+    return {
+        **_header(args, "env"),
+        "steps": args.steps,
+        "env_steps_per_s": args.steps * env.num_envs / elapsed,
+        "elapsed_s": elapsed,
+        "setup_s": setup_s,
+        "obs_dims": {str(k): int(v.shape[-1]) for k, v in obs.items()},
+        "base_height_mean": float(env.sim.base_height.mean()),
+        "profile_ms_per_step": profile,
+        "gpu_memory_used_gb": _gpu_memory_used_gb(args.device),
+    }
+
+
+def bench_train(args: argparse.Namespace, env: Any = None) -> dict[str, Any]:
+    """Full PPO iterations: rollout with the real policy, HIO update, PPO update.
+
+    ``env_steps_per_s`` counts every env step collected per second of wall time, learning included.
+    """
+    import tempfile
+
+    from legged_thermal.config import replace
+    from legged_thermal.learning.runner import make_runner
+
+    cfg = replace(_task_config(args), ['train.runner.console="quiet"', 'train.runner.logger="tensorboard"'])
+    env = env or _make_env(args)
+    perf: list[dict[str, float]] = []
+    with tempfile.TemporaryDirectory() as log_dir:
+        runner = make_runner(env, cfg.train, log_dir, on_iteration=lambda it, s: perf.append(s))
+        runner.learn(args.warmup_iterations, init_at_random_ep_len=True)  # compile, allocate, warm up
+        _synchronize(args.device)
+        t0 = time.perf_counter()
+        runner.learn(args.iterations)
+        _synchronize(args.device)
+        elapsed = time.perf_counter() - t0
+    timed = perf[-args.iterations :]
+    steps = args.iterations * cfg.train.runner.num_steps_per_env * env.num_envs
+    collection = sum(p.get("Perf/collection_time", 0.0) for p in timed)
+    learning = sum(p.get("Perf/learning_time", 0.0) for p in timed)
+    return {
+        **_header(args, "train"),
+        "iterations": args.iterations,
+        "num_steps_per_env": cfg.train.runner.num_steps_per_env,
+        "env_steps_per_s": steps / elapsed,
+        "elapsed_s": elapsed,
+        "profile_s_per_iteration": {
+            "collection": round(collection / args.iterations, 4),
+            "learning": round(learning / args.iterations, 4),
+        },
+        "mean_reward": timed[-1].get("Train/mean_reward") if timed else None,
+        "gpu_memory_used_gb": _gpu_memory_used_gb(args.device),
+    }
+
+
+def bench_all(args: argparse.Namespace) -> dict[str, Any]:
+    """Physics, env and train in one process on the same model and env count, with the ratios."""
+    physics = bench_physics(args)
+    env = _make_env(args)
+    env_result = bench_env(args, env)
+    train = bench_train(args, env)
+    peak = [r["gpu_memory_used_gb"] for r in (physics, env_result, train) if r["gpu_memory_used_gb"]]
+    return {
+        **_header(args, "all"),
+        "physics_env_steps_per_s": physics["env_steps_per_s"],
+        "env_env_steps_per_s": env_result["env_steps_per_s"],
+        "train_env_steps_per_s": train["env_steps_per_s"],
+        "env_steps_per_s": train["env_steps_per_s"],
+        "env_over_physics": env_result["env_steps_per_s"] / physics["env_steps_per_s"],
+        "train_over_physics": train["env_steps_per_s"] / physics["env_steps_per_s"],
+        "peak_gpu_memory_used_gb": max(peak) if peak else None,
+        "env_profile_ms_per_step": env_result["profile_ms_per_step"],
+        "train_profile_s_per_iteration": train["profile_s_per_iteration"],
+        "obs_dims": env_result["obs_dims"],
+        "base_height_mean": physics["base_height_mean"],
+    }
+
+
+MODES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
+    "physics": bench_physics,
+    "env": bench_env,
+    "train": bench_train,
+    "all": bench_all,
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,8 +286,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=500, help="timed control steps")
     parser.add_argument("--warmup", type=int, default=20, help="untimed control steps after setup")
-    parser.add_argument("--task", default=None, help="task name (env/train modes)")
-    parser.add_argument("--terrain", choices=("plane", "heightfield"), default="plane")
+    parser.add_argument("--task", default="a1_thermal", help="task whose config is used (every mode)")
+    parser.add_argument("--terrain", choices=("plane", "heightfield"), help="override the task's terrain")
+    parser.add_argument("--iterations", type=int, default=10, help="train mode: timed PPO iterations")
+    parser.add_argument("--warmup-iterations", type=int, default=2, help="train mode: untimed iterations")
+    parser.add_argument("--profile", action="store_true", help="env mode: time the parts of a step")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
+    parser.add_argument("--out", help="also write the JSON result to this file")
     parser.add_argument("--noise", type=float, default=0.2, help="physics mode: target noise [rad]")
     parser.add_argument("--no-graph", action="store_true", help="disable CUDA graph capture")
     parser.add_argument("--seed", type=int, default=0)
@@ -129,6 +303,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = build_parser().parse_args(argv)
     result = MODES[args.mode](args)
     sys.stdout.flush()
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(result, f, indent=2)
     print(json.dumps(result))
     return result
 
