@@ -20,14 +20,14 @@ import math
 from typing import Any
 
 import torch
-from legged_thermal.envs.config import TaskConfig
-from legged_thermal.envs.randomisation import RandomisationManager
-from legged_thermal.rewards import RewardManager, StepData
-from legged_thermal.thermal import ThermalNetwork, load_thermal_params
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from legged_thermal.envs.config import TaskConfig
+from legged_thermal.envs.randomisation import RandomisationManager
+from legged_thermal.rewards import RewardManager, StepData
 from legged_thermal.sim.a1_sim import A1Sim, quat_rotate_inverse
+from legged_thermal.thermal import ThermalNetwork, load_thermal_params
 
 FRAME_DIM = 57
 CRITIC_DIM = FRAME_DIM + 6
@@ -46,15 +46,17 @@ def frame_layout(joint_names: list[str]) -> list[tuple[str, int]]:
 
 
 def make_sim(backend: str, cfg: TaskConfig, num_envs: int, device: str) -> A1Sim:
-    """The simulator of ``backend``: ``newton`` or ``mujoco`` (one env, CPU)."""
+    """The simulator of ``backend``: ``newton`` (Warp, CPU or CUDA) or ``mujoco`` (plain MuJoCo, CPU only)."""
     if backend == "newton":
         return A1Sim(cfg.sim, num_envs, device, seed=cfg.seed)
     if backend == "mujoco":
         from legged_thermal.mujoco_backend import MujocoA1Sim
 
-        if num_envs != 1:
-            raise ValueError(f"the mujoco backend simulates one env, got num_envs={num_envs}")
-        return MujocoA1Sim(cfg.sim)  # type: ignore[return-value]
+        if torch.device(device).type != "cpu":
+            raise ValueError(
+                f"the mujoco backend runs on the CPU only, got device '{device}'; use --device cpu"
+            )
+        return MujocoA1Sim(cfg.sim, num_envs, "cpu", seed=cfg.seed)  # type: ignore[return-value]
     raise ValueError(f"unknown backend '{backend}'; expected 'newton' or 'mujoco'")
 
 
@@ -65,8 +67,8 @@ class A1ThermalEnv(VecEnv):
         cfg: the resolved task config.
         device: ``cuda``, ``cuda:N`` or ``cpu``.
         num_envs: overrides ``cfg.env.num_envs``.
-        backend: ``newton`` (batched, Warp) or ``mujoco`` (plain MuJoCo on the CPU, one env, no action
-            delay: the sim-to-sim check).
+        backend: ``newton`` (batched, Warp) or ``mujoco`` (plain MuJoCo on the CPU, one model per env:
+            the sim-to-sim check, and fast CPU evaluations).
     """
 
     def __init__(

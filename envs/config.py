@@ -9,9 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from legged_thermal.envs.randomisation import RANDOMISATION_TERMS, RandomisationParams
-from legged_thermal.rewards import REWARD_TERMS, RewardParams
-
 from legged_thermal.learning.runner import TrainConfig
+from legged_thermal.rewards import REWARD_TERMS, RewardParams
 from legged_thermal.sim import SimConfig
 
 

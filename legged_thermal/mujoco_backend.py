@@ -1,15 +1,23 @@
-"""Single-robot plain-MuJoCo (C library, CPU) backend with the same interface as :class:`A1Sim`.
+"""Plain-MuJoCo (C library, CPU) backend with the same interface as :class:`A1Sim`, for N >= 1 robots.
 
-For sim-to-sim checks and playback: it loads the same MJCF, adds a ground plane and runs the same PD law
-and RMS-torque computation in Python around ``mj_step``. Attributes have the names, shapes (leading
-dimension 1), frames and conventions of :class:`legged_thermal.sim.A1Sim`, so environment and play code
-can drive either. Differences: one robot, CPU only, plane terrain only, no action delay.
+For sim-to-sim checks, playback and CPU evaluation: it loads the same MJCF, adds a ground plane and runs
+the same PD law, action delay and RMS-torque computation in Python (numpy, vectorised over the robots)
+around ``mj_step``. Each robot has its own ``MjModel`` (payload and friction are per robot) and
+``MjData``; they are stepped one after the other on one CPU thread. Attributes have the names, shapes
+(leading dimension N), frames and conventions of :class:`legged_thermal.sim.A1Sim`, so environment and
+play code can drive either. Differences: CPU only, plane terrain only, every robot at the origin of its
+own world (``env_origins`` is zero).
+
+The state tensors are float32 CPU tensors that share memory with numpy arrays (``torch.from_numpy``);
+they are updated in place, so views of them stay valid.
 
 MuJoCo itself stores quaternions as (w, x, y, z) and the free joint's angular velocity in the body
 frame; this class converts to the project's (x, y, z, w) quaternions and world-frame angular velocity.
 """
 
 from __future__ import annotations
+
+import copy
 
 import mujoco
 import numpy as np
@@ -27,29 +35,47 @@ from legged_thermal.sim.a1_sim import (
 from legged_thermal.sim.config import SimConfig
 
 CALF_NAMES = ["FR_calf", "FL_calf", "RR_calf", "RL_calf"]
+DELAY_SLOTS = 4
+"""Ring of the last 4 joint-target vectors: delays of 0..3 control steps (as :class:`A1Sim`)."""
+NUM_SLOTS = 9
+"""Ground-contact force rows per robot: 4 feet, trunk, 4 thighs."""
+
+
+def _ids(env_ids: torch.Tensor) -> np.ndarray:
+    return env_ids.detach().cpu().numpy().astype(np.int64).reshape(-1)
+
+
+def _rows(x: torch.Tensor, count: int, width: int) -> np.ndarray:
+    return x.detach().cpu().double().numpy().reshape(count, width)
 
 
 class MujocoA1Sim:
-    """One A1 on a plane in MuJoCo (C), stepped with the project's PD law.
+    """N A1 robots on a plane in MuJoCo (C), stepped with the project's PD law.
 
     Args:
         cfg: The same settings as for :class:`A1Sim` (terrain must be ``"plane"``).
-        num_envs: Must be 1.
+        num_envs: Number of robots (each in its own MuJoCo model and data).
         device: Must be ``"cpu"``; tensors live on the CPU.
-        seed: Unused (kept for signature compatibility).
+        seed: Unused (kept for signature compatibility; the plane has no randomness).
     """
 
     def __init__(self, cfg: SimConfig, num_envs: int = 1, device: str = "cpu", *, seed: int = 0) -> None:
-        if num_envs != 1 or torch.device(device).type != "cpu" or cfg.terrain != "plane":
-            raise ValueError("MujocoA1Sim simulates one robot on a plane on the CPU")
+        if num_envs < 1:
+            raise ValueError(f"MujocoA1Sim needs num_envs >= 1, got {num_envs}")
+        if torch.device(device).type != "cpu":
+            raise ValueError(f"MujocoA1Sim runs on the CPU only, got device '{device}'")
+        if cfg.terrain != "plane":
+            raise ValueError(f"MujocoA1Sim supports the plane terrain only, got '{cfg.terrain}'")
         del seed
+        n = num_envs
         self.cfg = cfg
-        self.num_envs = 1
+        self.num_envs = n
         self.device = torch.device("cpu")
         self.joint_names = list(JOINT_NAMES)
         self.foot_names = list(FOOT_NAMES)
         self.default_joint_pos = default_joint_pos()
-        self.env_origins = torch.zeros(1, 3)
+        self.env_origins = torch.zeros(n, 3)
+        """(N, 3) zero: every robot is at the origin of its own MuJoCo world."""
 
         spec = mujoco.MjSpec.from_file(str(a1_mjcf_path()))
         spec.worldbody.add_geom(
@@ -67,9 +93,12 @@ class MujocoA1Sim:
         spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
         spec.option.iterations = cfg.solver_iterations
         spec.option.ls_iterations = cfg.ls_iterations
-        self.model = spec.compile()
-        self.data = mujoco.MjData(self.model)
-        m = self.model
+        template = spec.compile()
+        self.models = [template] + [copy.deepcopy(template) for _ in range(n - 1)]
+        """One ``MjModel`` per robot."""
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        """One ``MjData`` per robot."""
+        m = template
 
         def body_id(name: str) -> int:
             return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
@@ -79,7 +108,8 @@ class MujocoA1Sim:
 
         self.body_names = [m.body(i).name for i in range(1, m.nbody)]
         self._trunk = body_id("trunk")
-        self._calves = [body_id(name) for name in CALF_NAMES]
+        self._calves = np.array([body_id(name) for name in CALF_NAMES])
+        assert (m.body_rootid[self._calves] == self._trunk).all()
         self._geom_slot = np.full(m.ngeom, -1, dtype=np.int64)
         for slot, name in enumerate([*FOOT_NAMES, "trunk", *THIGH_NAMES]):
             self._geom_slot[geom_id(name)] = slot
@@ -88,95 +118,199 @@ class MujocoA1Sim:
         """(12, 2) joint position limits [rad]: lower, upper."""
         self._nominal = (float(m.body_mass[self._trunk]), m.body_ipos[self._trunk].copy())
         self._nominal_inertia = m.body_inertia[self._trunk].copy()
+        self._foot_offset = np.array(FOOT_OFFSET)
+        self._pyramid_rows = np.arange(4)
+        self._pyramid3 = bool((m.geom_condim == 3).all())  # every contact: 4 pyramid rows (fast path)
 
-        self._strength = np.ones(12)
-        self._targets = np.zeros(12)
-        self.base_pos = torch.zeros(1, 3)
-        """(1, 3) trunk frame origin [m], world frame."""
-        self.base_quat = torch.zeros(1, 4)
-        """(1, 4) trunk orientation (x, y, z, w)."""
-        self.base_lin_vel_w = torch.zeros(1, 3)
-        self.base_ang_vel_w = torch.zeros(1, 3)
-        self.base_lin_vel_b = torch.zeros(1, 3)
-        self.base_ang_vel_b = torch.zeros(1, 3)
-        self.projected_gravity_b = torch.zeros(1, 3)
-        self.joint_pos = torch.zeros(1, 12)
-        self.joint_vel = torch.zeros(1, 12)
-        self.joint_torque = torch.zeros(1, 12)
-        self.torque_rms = torch.zeros(1, 12)
-        self.foot_pos_w = torch.zeros(1, 4, 3)
-        self.foot_vel_w = torch.zeros(1, 4, 3)
-        self._slot_force = torch.zeros(1, 9, 3)
-        self.foot_contact_force = self._slot_force[:, 0:4]
-        self.trunk_contact_force = self._slot_force[:, 4]
-        self.thigh_contact_force = self._slot_force[:, 5:9]
-        self.body_pos_w = torch.zeros(1, m.nbody - 1, 3)
-        self.body_quat_w = torch.zeros(1, m.nbody - 1, 4)
-        self.reset_envs(torch.zeros(1, dtype=torch.long), self.default_joint_pos[None], torch.zeros(1, 12))
+        # Views into each MjData (they alias MuJoCo's buffers for the data's lifetime).
+        self._q_views = [d.qpos[7:] for d in self.datas]
+        self._qd_views = [d.qvel[6:] for d in self.datas]
+        self._qfrc_views = [d.qfrc_applied[6:] for d in self.datas]
+        self._pairs = list(zip(self.models, self.datas, strict=True))
+
+        # Control state (float64).
+        self._strength = np.ones((n, 12))
+        self._history = np.zeros((DELAY_SLOTS, n, 12))
+        self._delay = np.zeros(n, dtype=np.int64)
+        self._env_index = np.arange(n)
+        self._q = np.zeros((n, 12))
+        self._qd = np.zeros((n, 12))
+        self._tau = np.zeros((n, 12))
+        self._tau_sq = np.zeros((n, 12))
+        self._total_mass = np.full(n, float(m.body_mass.sum()))
+
+        # Gathered MuJoCo state (float64).
+        nb = m.nbody
+        self._qpos = np.zeros((n, m.nq))
+        self._qvel = np.zeros((n, m.nv))
+        self._xpos = np.zeros((n, nb, 3))
+        self._xquat = np.zeros((n, nb, 4))
+        self._xmat = np.zeros((n, nb, 9))
+        self._cvel = np.zeros((n, nb, 6))
+        self._root_com = np.zeros((n, 3))
+
+        # Public state: float32 numpy arrays shared with torch tensors.
+        def buffer(*shape: int) -> tuple[np.ndarray, torch.Tensor]:
+            array = np.zeros((n, *shape), dtype=np.float32)
+            return array, torch.from_numpy(array)
+
+        self._base_pos, self.base_pos = buffer(3)
+        """(N, 3) trunk frame origin [m], world frame."""
+        self._base_quat, self.base_quat = buffer(4)
+        """(N, 4) trunk orientation (x, y, z, w)."""
+        self._base_lin_vel_w, self.base_lin_vel_w = buffer(3)
+        self._base_ang_vel_w, self.base_ang_vel_w = buffer(3)
+        self._base_lin_vel_b, self.base_lin_vel_b = buffer(3)
+        self._base_ang_vel_b, self.base_ang_vel_b = buffer(3)
+        self._projected_gravity_b, self.projected_gravity_b = buffer(3)
+        self._joint_pos, self.joint_pos = buffer(12)
+        self._joint_vel, self.joint_vel = buffer(12)
+        self._joint_torque, self.joint_torque = buffer(12)
+        """(N, 12) PD torque applied during the last substep [Nm]."""
+        self._torque_rms, self.torque_rms = buffer(12)
+        """(N, 12) RMS of the PD torque over the last control step's substeps [Nm]."""
+        self._foot_pos_w, self.foot_pos_w = buffer(4, 3)
+        self._foot_vel_w, self.foot_vel_w = buffer(4, 3)
+        self._slot_force, slot_force = buffer(NUM_SLOTS, 3)
+        self.foot_contact_force = slot_force[:, 0:4]
+        """(N, 4, 3) ground force on each foot [N], world frame (last substep)."""
+        self.trunk_contact_force = slot_force[:, 4]
+        self.thigh_contact_force = slot_force[:, 5:9]
+        self._body_pos_w, self.body_pos_w = buffer(nb - 1, 3)
+        self._body_quat_w, self.body_quat_w = buffer(nb - 1, 4)
+        self._external_force, self._external_force_t = buffer(3)
+
+        self.reset_envs(torch.arange(n), self.default_joint_pos.expand(n, -1), torch.zeros(n, 12))
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """Robot 0's model."""
+        return self.models[0]
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """Robot 0's data."""
+        return self.datas[0]
 
     # ------------------------------------------------------------------------------------------
 
     def step(self, joint_targets: torch.Tensor) -> None:
-        """One control step: ``decimation`` MuJoCo steps under the PD law (see :meth:`A1Sim.step`)."""
-        cfg, m, d = self.cfg, self.model, self.data
-        target = joint_targets.detach().cpu().double().numpy().reshape(12)
-        tau_sq = np.zeros(12)
-        tau = np.zeros(12)
+        """One control step: ``decimation`` MuJoCo steps under the PD law (see :meth:`A1Sim.step`).
+
+        Args:
+            joint_targets: (N, 12) joint position targets [rad]; copied.
+        """
+        cfg = self.cfg
+        history = self._history
+        history[1:] = history[:-1]
+        history[0] = joint_targets.detach().cpu().numpy().reshape(self.num_envs, 12)
+        target = history[self._delay, self._env_index]
+        kp_target = cfg.kp * target
+        strength, lim = self._strength, cfg.torque_limit
+        q, qd, tau, tau_sq = self._q, self._qd, self._tau, self._tau_sq
+        q_views, qd_views, qfrc_views, pairs = self._q_views, self._qd_views, self._qfrc_views, self._pairs
+        for i in range(self.num_envs):
+            q[i] = q_views[i]
+            qd[i] = qd_views[i]
+        tau_sq.fill(0.0)
+        mj_step = mujoco.mj_step
         for _ in range(cfg.decimation):
-            q, qd = d.qpos[7:], d.qvel[6:]
-            tau = self._strength * (cfg.kp * (target - q) - cfg.kd * qd)
-            tau = np.clip(tau, -cfg.torque_limit, cfg.torque_limit)
-            d.qfrc_applied[6:] = tau
+            np.multiply(strength, kp_target - cfg.kp * q - cfg.kd * qd, out=tau)
+            np.clip(tau, -lim, lim, out=tau)
             tau_sq += tau * tau
-            mujoco.mj_step(m, d)
-        self.joint_torque.copy_(torch.from_numpy(tau)[None])
-        self.torque_rms.copy_(torch.from_numpy(np.sqrt(tau_sq / cfg.decimation))[None])
+            for i, (m, d) in enumerate(pairs):
+                qfrc_views[i][:] = tau[i]
+                mj_step(m, d)
+                q[i] = q_views[i]
+                qd[i] = qd_views[i]
+        self._joint_torque[:] = tau
+        np.sqrt(tau_sq / cfg.decimation, out=self._torque_rms, casting="unsafe")
         self._contact_forces()
-        mujoco.mj_kinematics(m, d)  # poses at the new state (contacts stay those of the last substep)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
-        self._read_state()
+        for m, d in pairs:
+            mujoco.mj_kinematics(m, d)  # poses at the new state (contacts stay those of the last substep)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_comVel(m, d)
+        self._read_state(slice(None))
 
     def _contact_forces(self) -> None:
-        m, d = self.model, self.data
-        forces = np.zeros((9, 3))
+        """Ground-contact force rows of every robot from the last substep's constraint forces."""
+        forces = np.zeros((self.num_envs, NUM_SLOTS, 3))
+        env, geom, frame, mu, pyramid, addr = [], [], [], [], [], []
+        rows = self._pyramid_rows
+        for i, (m, d) in enumerate(self._pairs):
+            if d.ncon == 0:
+                continue
+            if not self._pyramid3:
+                self._contact_forces_general(i, m, d, forces[i])
+                continue
+            contact = d.contact
+            address = contact.efc_address
+            env.append(np.full(d.ncon, i))
+            geom.append(contact.geom)
+            frame.append(contact.frame)
+            mu.append(contact.friction[:, :2])
+            addr.append(address)
+            pyramid.append(d.efc_force[address[:, None] + rows])  # pyramidal cone, condim 3: 4 rows
+        if env:
+            e, g = np.concatenate(env), np.concatenate(geom)
+            p, f = np.concatenate(pyramid), np.concatenate(mu)
+            local = np.stack(
+                [p.sum(axis=1), (p[:, 0] - p[:, 1]) * f[:, 0], (p[:, 2] - p[:, 3]) * f[:, 1]], axis=1
+            )  # mju_decodePyramid: normal, tangent 1, tangent 2 (contact frame)
+            local[np.concatenate(addr) < 0] = 0.0  # not in the constraint set: no force (mj_contactForce)
+            force_w = np.einsum("kji,kj->ki", np.concatenate(frame).reshape(-1, 3, 3), local)  # on geom[1]
+            slots = self._geom_slot[g]
+            for side, sign in ((1, 1.0), (0, -1.0)):
+                hit = slots[:, side] >= 0
+                np.add.at(forces, (e[hit], slots[hit, side]), sign * force_w[hit])
+        self._slot_force[:] = forces
+
+    def _contact_forces_general(self, i: int, m: mujoco.MjModel, d: mujoco.MjData, out: np.ndarray) -> None:
         wrench = np.zeros(6)
-        for i in range(d.ncon):
-            contact = d.contact[i]
+        for c in range(d.ncon):
+            contact = d.contact[c]
             slots = self._geom_slot[contact.geom]
             if (slots < 0).all():
                 continue
-            mujoco.mj_contactForce(m, d, i, wrench)
+            mujoco.mj_contactForce(m, d, c, wrench)
             force_w = contact.frame.reshape(3, 3).T @ wrench[:3]  # acts on geom[1]
             if slots[1] >= 0:
-                forces[slots[1]] += force_w
+                out[slots[1]] += force_w
             if slots[0] >= 0:
-                forces[slots[0]] -= force_w
-        self._slot_force.copy_(torch.from_numpy(forces)[None])
+                out[slots[0]] -= force_w
 
-    def _read_state(self) -> None:
-        m, d = self.model, self.data
-        quat_xyzw = np.roll(d.qpos[3:7], -1)
-        rot = d.xmat[self._trunk].reshape(3, 3)  # body to world
-        omega_b = d.qvel[3:6]
-        lin_w = d.qvel[0:3]  # free joint: world-frame velocity of the body origin
-        self.base_pos.copy_(torch.from_numpy(d.qpos[0:3].copy())[None])
-        self.base_quat.copy_(torch.from_numpy(quat_xyzw)[None])
-        self.base_lin_vel_w.copy_(torch.from_numpy(lin_w.copy())[None])
-        self.base_ang_vel_w.copy_(torch.from_numpy(rot @ omega_b)[None])
-        self.base_lin_vel_b.copy_(torch.from_numpy(rot.T @ lin_w)[None])
-        self.base_ang_vel_b.copy_(torch.from_numpy(omega_b.copy())[None])
-        self.projected_gravity_b.copy_(torch.from_numpy(rot.T @ np.array([0.0, 0.0, -1.0]))[None])
-        self.joint_pos.copy_(torch.from_numpy(d.qpos[7:].copy())[None])
-        self.joint_vel.copy_(torch.from_numpy(d.qvel[6:].copy())[None])
-        velocity = np.zeros(6)
-        for f, body in enumerate(self._calves):
-            p = d.xpos[body] + d.xmat[body].reshape(3, 3) @ np.array(FOOT_OFFSET)
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, body, velocity, 0)  # (rot, lin), world
-            self.foot_pos_w[0, f] = torch.from_numpy(p)
-            self.foot_vel_w[0, f] = torch.from_numpy(velocity[3:] + np.cross(velocity[:3], p - d.xpos[body]))
-        self.body_pos_w.copy_(torch.from_numpy(d.xpos[1:].copy())[None])
-        self.body_quat_w.copy_(torch.from_numpy(np.roll(d.xquat[1:], -1, axis=1))[None])
+    def _read_state(self, ids: np.ndarray | slice) -> None:
+        """Gather the MuJoCo state of robots ``ids`` (kinematics and velocities computed) into the tensors."""
+        trunk = self._trunk
+        for i in self._env_index[ids]:
+            d = self.datas[i]
+            self._qpos[i] = d.qpos
+            self._qvel[i] = d.qvel
+            self._xpos[i] = d.xpos
+            self._xquat[i] = d.xquat
+            self._xmat[i] = d.xmat
+            self._cvel[i] = d.cvel
+            self._root_com[i] = d.subtree_com[trunk]
+        qpos, qvel = self._qpos[ids], self._qvel[ids]
+        rot = self._xmat[ids, trunk].reshape(-1, 3, 3)  # body to world
+        omega_b, lin_w = qvel[:, 3:6], qvel[:, 0:3]  # free joint: world-frame velocity of the body origin
+        self._base_pos[ids] = qpos[:, 0:3]
+        self._base_quat[ids] = qpos[:, [4, 5, 6, 3]]
+        self._base_lin_vel_w[ids] = lin_w
+        self._base_ang_vel_w[ids] = np.einsum("nij,nj->ni", rot, omega_b)
+        self._base_lin_vel_b[ids] = np.einsum("nji,nj->ni", rot, lin_w)
+        self._base_ang_vel_b[ids] = omega_b
+        self._projected_gravity_b[ids] = -rot[:, 2, :]  # rot^T (0, 0, -1)
+        self._joint_pos[ids] = qpos[:, 7:]
+        self._joint_vel[ids] = qvel[:, 6:]
+        calves = self._calves
+        calf_rot = self._xmat[ids][:, calves].reshape(-1, 4, 3, 3)
+        foot = self._xpos[ids][:, calves] + calf_rot @ self._foot_offset
+        cvel = self._cvel[ids][:, calves]  # (rot, lin) about the subtree CoM of the root (the trunk)
+        self._foot_pos_w[ids] = foot
+        self._foot_vel_w[ids] = cvel[..., 3:] + np.cross(cvel[..., :3], foot - self._root_com[ids, None])
+        self._body_pos_w[ids] = self._xpos[ids, 1:]
+        self._body_quat_w[ids] = self._xquat[ids, 1:][..., [1, 2, 3, 0]]
 
     # ------------------------------------------------------------------------------------------
 
@@ -190,99 +324,124 @@ class MujocoA1Sim:
         base_lin_vel: torch.Tensor | None = None,
         base_ang_vel: torch.Tensor | None = None,
     ) -> None:
-        """Set the robot's state (same arguments and conventions as :meth:`A1Sim.reset_envs`)."""
-        if env_ids.numel() == 0:
+        """Set the state of some robots; the others are untouched (arguments as :meth:`A1Sim.reset_envs`).
+
+        ``joint_pos`` also fills the action-delay history of these robots.
+        """
+        ids = _ids(env_ids)
+        count = ids.shape[0]
+        if count == 0:
             return
-        m, d = self.model, self.data
 
-        def row(x: torch.Tensor | None, default: list[float]) -> np.ndarray:
-            return np.array(default) if x is None else x.detach().cpu().double().numpy().reshape(-1)
+        def rows(x: torch.Tensor | None, width: int, default: list[float]) -> np.ndarray:
+            return np.tile(np.array(default), (count, 1)) if x is None else _rows(x, count, width)
 
-        quat_xyzw = row(base_quat, [0.0, 0.0, 0.0, 1.0])
-        quat_xyzw = quat_xyzw / np.linalg.norm(quat_xyzw)
-        d.qpos[0:3] = row(base_pos, [0.0, 0.0, self.cfg.base_init_height])
-        d.qpos[3:7] = np.roll(quat_xyzw, 1)
-        d.qpos[7:] = row(joint_pos, [0.0] * 12)
+        quat_xyzw = rows(base_quat, 4, [0.0, 0.0, 0.0, 1.0])
+        quat_xyzw = quat_xyzw / np.linalg.norm(quat_xyzw, axis=1, keepdims=True)
+        pos = rows(base_pos, 3, [0.0, 0.0, self.cfg.base_init_height])
+        jp, jv = _rows(joint_pos, count, 12), _rows(joint_vel, count, 12)
+        lin = rows(base_lin_vel, 3, [0.0, 0.0, 0.0])
+        ang = rows(base_ang_vel, 3, [0.0, 0.0, 0.0])
         rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, d.qpos[3:7])
-        d.qvel[0:3] = row(base_lin_vel, [0.0, 0.0, 0.0])
-        d.qvel[3:6] = rot.reshape(3, 3).T @ row(base_ang_vel, [0.0, 0.0, 0.0])  # MuJoCo: body frame
-        d.qvel[6:] = row(joint_vel, [0.0] * 12)
-        d.qacc_warmstart[:] = 0.0
-        d.time = 0.0
-        mujoco.mj_forward(m, d)
-        self.joint_torque.zero_()
-        self.torque_rms.zero_()
-        self._slot_force.zero_()
-        self._read_state()
+        for k, i in enumerate(ids):
+            m, d = self._pairs[i]
+            d.qpos[0:3] = pos[k]
+            d.qpos[3:7] = quat_xyzw[k, [3, 0, 1, 2]]
+            d.qpos[7:] = jp[k]
+            mujoco.mju_quat2Mat(rot, d.qpos[3:7])
+            d.qvel[0:3] = lin[k]
+            d.qvel[3:6] = rot.reshape(3, 3).T @ ang[k]  # MuJoCo: body frame
+            d.qvel[6:] = jv[k]
+            d.qacc_warmstart[:] = 0.0
+            d.time = 0.0
+            mujoco.mj_forward(m, d)
+        self._history[:, ids] = jp
+        self._joint_torque[ids] = 0.0
+        self._torque_rms[ids] = 0.0
+        self._slot_force[ids] = 0.0
+        self._read_state(ids)
 
     def set_payload(self, env_ids: torch.Tensor, mass_kg: torch.Tensor, com_offset_m: torch.Tensor) -> None:
-        """Trunk payload, with the semantics of :meth:`A1Sim.set_payload`."""
-        if env_ids.numel() == 0:
+        """Trunk payload of some robots, with the semantics of :meth:`A1Sim.set_payload`.
+
+        Args:
+            env_ids: (n,) robot indices.
+            mass_kg: (n,) payload mass [kg], >= 0.
+            com_offset_m: (n, 3) CoM displacement [m], trunk frame.
+        """
+        ids = _ids(env_ids)
+        if ids.shape[0] == 0:
             return
-        m = self.model
         nominal_mass, nominal_com = self._nominal
-        mass = nominal_mass + float(mass_kg.reshape(-1)[0])
-        m.body_mass[self._trunk] = mass
-        m.body_ipos[self._trunk] = nominal_com + com_offset_m.detach().cpu().double().numpy().reshape(3)
-        m.body_inertia[self._trunk] = self._nominal_inertia * mass / nominal_mass
-        d = self.data
-        qpos, qvel, warmstart = d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy()
-        mujoco.mj_setConst(m, d)  # derived constants (subtree masses, inverse weights); uses d as scratch
-        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos, qvel, warmstart
-        mujoco.mj_forward(m, d)
+        masses = nominal_mass + _rows(mass_kg, ids.shape[0], 1)[:, 0]
+        offsets = _rows(com_offset_m, ids.shape[0], 3)
+        for k, i in enumerate(ids):
+            m, d = self._pairs[i]
+            m.body_mass[self._trunk] = masses[k]
+            m.body_ipos[self._trunk] = nominal_com + offsets[k]
+            m.body_inertia[self._trunk] = self._nominal_inertia * masses[k] / nominal_mass
+            qpos, qvel, warmstart = d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy()
+            mujoco.mj_setConst(m, d)  # derived constants (subtree masses, inverse weights); d as scratch
+            d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos, qvel, warmstart
+            mujoco.mj_forward(m, d)
+            self._total_mass[i] = float(m.body_mass.sum())
+        self._read_state(ids)
 
     def set_friction(self, env_ids: torch.Tensor, mu: torch.Tensor) -> None:
-        """Sliding friction of the robot colliders [-] (they have priority over the ground)."""
-        if env_ids.numel() == 0:
-            return
-        self.model.geom_friction[self._colliders, 0] = float(mu.reshape(-1)[0])
+        """Sliding friction of the robot colliders [-] (they have priority over the ground), (n,)."""
+        ids = _ids(env_ids)
+        values = _rows(mu, ids.shape[0], 1)[:, 0]
+        for k, i in enumerate(ids):
+            self.models[i].geom_friction[self._colliders, 0] = values[k]
 
     def set_external_force(self, env_ids: torch.Tensor, force_w: torch.Tensor) -> None:
-        """Persistent force at the trunk CoM [N], world frame."""
-        if env_ids.numel() == 0:
-            return
-        self.data.xfrc_applied[self._trunk, :3] = force_w.detach().cpu().double().numpy().reshape(3)
+        """Persistent force at the trunk CoM [N], world frame, (n, 3)."""
+        ids = _ids(env_ids)
+        forces = _rows(force_w, ids.shape[0], 3)
+        for k, i in enumerate(ids):
+            self.datas[i].xfrc_applied[self._trunk, :3] = forces[k]
+            self.datas[i].xfrc_applied[self._trunk, 3:] = 0.0
+        self._external_force[ids] = forces
 
     def set_motor_strength(self, env_ids: torch.Tensor, scale: torch.Tensor) -> None:
-        """PD torque multipliers (before the clip), (1, 12)."""
-        if env_ids.numel() == 0:
-            return
-        self._strength = scale.detach().cpu().double().numpy().reshape(12)
+        """PD torque multipliers (before the clip), (n, 12)."""
+        ids = _ids(env_ids)
+        self._strength[ids] = _rows(scale, ids.shape[0], 12)
 
     def set_action_delay(self, env_ids: torch.Tensor, steps: torch.Tensor) -> None:
-        """Only zero delay is supported by this backend."""
-        if env_ids.numel() and int(steps.abs().max()) != 0:
-            raise NotImplementedError("MujocoA1Sim has no action delay")
+        """Delay the joint targets of some robots by 0..3 control steps, as :meth:`A1Sim.set_action_delay`."""
+        ids = _ids(env_ids)
+        steps_np = steps.detach().cpu().numpy().astype(np.int64).reshape(-1)
+        self._delay[ids] = np.clip(steps_np, 0, DELAY_SLOTS - 1)
 
     @property
     def base_height(self) -> torch.Tensor:
-        """(1,) height of the trunk frame origin above the plane [m]."""
+        """(N,) height of the trunk frame origin above the plane [m]."""
         return self.base_pos[:, 2]
 
     @property
     def external_force_w(self) -> torch.Tensor:
-        """(1, 3) persistent external force on the trunk [N], world frame."""
-        return torch.from_numpy(self.data.xfrc_applied[self._trunk, :3].copy()).float()[None]
+        """(N, 3) view: the persistent external force on each trunk [N], world frame."""
+        return self._external_force_t
 
     @property
     def total_mass(self) -> torch.Tensor:
-        """(1,) robot mass including the payload [kg]."""
-        return torch.tensor([float(self.model.body_mass.sum())])
+        """(N,) robot mass including the payload [kg]."""
+        return torch.tensor(self._total_mass, dtype=torch.float32)
 
     @property
     def foot_contact(self) -> torch.Tensor:
-        """(1, 4) bool: foot ground-reaction force above ``CONTACT_THRESHOLD``."""
+        """(N, 4) bool: foot ground-reaction force above ``CONTACT_THRESHOLD``."""
         return self.foot_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
 
     @property
     def trunk_contact(self) -> torch.Tensor:
-        """(1,) bool: the trunk touches the ground."""
+        """(N,) bool: the trunk touches the ground."""
         return self.trunk_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
 
     @property
     def thigh_contact(self) -> torch.Tensor:
-        """(1, 4) bool: each thigh touches the ground."""
+        """(N, 4) bool: each thigh touches the ground."""
         return self.thigh_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
 
     def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:

@@ -18,7 +18,7 @@ def main(args: argparse.Namespace) -> int:
     from legged_thermal.train import default_device
 
     device = "cpu" if args.backend == "mujoco" else (args.device or default_device())
-    num_envs = 1 if args.backend == "mujoco" else args.num_envs
+    num_envs = args.num_envs
     scenario = Scenario(
         minutes=args.seconds / 60.0,
         payload=args.payload,

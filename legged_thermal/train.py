@@ -8,8 +8,8 @@ import json
 from pathlib import Path
 
 from legged_thermal.config import build, to_toml
-from legged_thermal.envs.config import TaskConfig
 from legged_thermal.config import replace as replace_config
+from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import PRESET_DIR, TASKS
 
 CPU_NUM_ENVS = 64

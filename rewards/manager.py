@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import torch
+
 from legged_thermal.rewards.base import REWARD_TERMS, RewardParams, RewardTerm, StepData
 
 

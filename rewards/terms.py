@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+
 from legged_thermal.rewards.base import REWARD_TERMS, RewardParams, RewardTerm, StepData
 from legged_thermal.thermal import cbf_barrier
 

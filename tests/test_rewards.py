@@ -7,6 +7,7 @@ import math
 
 import pytest
 import torch
+
 from legged_thermal.rewards import REWARD_TERMS, RewardManager, StepData
 
 PAPER_TERMS = [

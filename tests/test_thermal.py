@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+
 from legged_thermal.thermal.cbf import CBFConfig, cbf_barrier, derive_gamma_T
 from legged_thermal.thermal.network import (
     ThermalNetwork,

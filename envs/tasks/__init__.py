@@ -52,3 +52,8 @@ register_task(
     "A1, baseline: a1_thermal with the CBF reward weight 0 (the paper's baseline)",
     "a1_thermal",
 )
+register_task(
+    "a1_thermal_adaptive",
+    "A1, thermal-aware without cold conservatism: CBF clip band from 35 C (beyond the paper)",
+    "a1_thermal",
+)

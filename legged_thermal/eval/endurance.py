@@ -260,6 +260,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--t-protect", type=float, help="protection temperature [C] (default: the policy's T_max)")
     p.add_argument("--num-envs", type=int, default=16, help="robots (default 16)")
     p.add_argument("--device", help="cuda or cpu (default: cuda when present)")
+    p.add_argument(
+        "--backend",
+        choices=("newton", "mujoco"),
+        help="simulator: newton (Warp, batched) or mujoco (plain MuJoCo, CPU only); "
+        "default mujoco on the CPU, newton otherwise",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--mcap", help="write telemetry of env 0 to this MCAP file")
     p.add_argument("--mcap-every", type=int, default=5, help="log every N-th control step (default 5)")
@@ -275,6 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     from legged_thermal.train import default_device
 
     device = args.device or default_device()
+    backend = args.backend or ("mujoco" if device.startswith("cpu") else "newton")
     scenario = Scenario(
         minutes=args.minutes,
         payload=args.payload,
@@ -285,11 +292,14 @@ def main(argv: list[str] | None = None) -> int:
         num_envs=args.num_envs,
         seed=args.seed,
     )
-    env, policy, spec = load_policy_for_eval(Path(args.policy), scenario, device, extra=args.set)
+    env, policy, spec = load_policy_for_eval(
+        Path(args.policy), scenario, device, extra=args.set, backend=backend
+    )
     t_protect = scenario.t_protect if scenario.t_protect is not None else float(spec["t_max_C"])
     print(
-        f"endurance: {args.policy} on {device}, {scenario.num_envs} envs, {scenario.minutes:g} min, "
-        f"{scenario.payload:g} kg, v_x {args.vx:g} m/s, protection at {t_protect:g} C"
+        f"endurance: {args.policy} on {device} ({backend}), {scenario.num_envs} envs, "
+        f"{scenario.minutes:g} min, {scenario.payload:g} kg, v_x {args.vx:g} m/s, "
+        f"protection at {t_protect:g} C"
     )
     start = time.perf_counter()
     with open_telemetry(args.mcap, env) as telemetry:
@@ -298,6 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     result["wall_s"] = round(time.perf_counter() - start, 1)
     result["policy"] = str(args.policy)
+    result["backend"] = backend
     result["scenario"] = {
         "payload_kg": scenario.payload,
         "ambient_C": scenario.ambient,
