@@ -396,11 +396,17 @@ def test_plain_mlp_actor_when_hio_disabled(tmp_path: Path) -> None:
 
 def test_time_budget_stops_with_a_checkpoint_and_resumes(tmp_path: Path) -> None:
     env = FakeEnv()
-    first = train(env, small_cfg(max_iterations=50, max_minutes=1e-6), tmp_path, export_spec=env.policy_spec())
+    first = train(
+        env, small_cfg(max_iterations=50, max_minutes=1e-6), tmp_path, export_spec=env.policy_spec()
+    )
     assert first.next_iteration == 1  # stopped after the first iteration that exceeded the budget
     assert latest_checkpoint(tmp_path) == tmp_path / "model_0.pt"
     assert (tmp_path / "exported" / "policy.pt").is_file()  # exported at the stop, too
     second = train(
-        env, small_cfg(max_iterations=3), tmp_path, resume_from=first.checkpoint, export_spec=env.policy_spec()
+        env,
+        small_cfg(max_iterations=3),
+        tmp_path,
+        resume_from=first.checkpoint,
+        export_spec=env.policy_spec(),
     )
     assert (second.first_iteration, second.next_iteration) == (1, 3)
