@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 from pathlib import Path
 
 from legged_thermal.config import build, to_toml
@@ -17,10 +18,22 @@ CPU_NUM_ENVS = 64
 
 
 def default_device() -> str:
-    """``cuda`` when a GPU is present, else ``cpu``."""
+    """``cuda:<LOCAL_RANK>`` under torchrun, else ``cuda`` when a GPU is present, else ``cpu``."""
     import torch
 
-    return "cuda" if torch.cuda.is_available() else "cpu"
+    if not torch.cuda.is_available():
+        return "cpu"
+    return f"cuda:{os.environ['LOCAL_RANK']}" if world_size() > 1 else "cuda"
+
+
+def world_size() -> int:
+    """Processes of a torchrun launch (1 when not launched by torchrun)."""
+    return int(os.environ.get("WORLD_SIZE", "1"))
+
+
+def rank() -> int:
+    """This process's global rank (0 when not launched by torchrun)."""
+    return int(os.environ.get("RANK", "0"))
 
 
 def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:
@@ -37,7 +50,8 @@ def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:
     preset = [PRESET_DIR / f"{args.preset}.toml"] if args.preset else []
     files = [*TASKS.get(args.task).files(), *preset, *args.config]
     cfg = build(TaskConfig, files, [*overrides, *args.set])
-    return replace_config(cfg, [f"train.runner.seed={cfg.seed}"])  # one seed for env and learner
+    # One seed for env and learner; each torchrun rank simulates other envs (rsl-rl adds the rank itself).
+    return replace_config(cfg, [f"train.runner.seed={cfg.seed}", f"seed={cfg.seed + rank()}"])
 
 
 def run_dir_for(args: argparse.Namespace) -> Path:
@@ -65,6 +79,25 @@ def print_terms(cfg: TaskConfig) -> None:
             print(f"  {name:<26} {params.mode:<9} [{params.range[0]:g}, {params.range[1]:g}]")
 
 
+def export_only(args: argparse.Namespace, cfg: TaskConfig, device: str) -> int:
+    """Export ``--checkpoint``'s policy to ``exported/`` beside it (an env of one robot gives the spec)."""
+    from legged_thermal.config import replace
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+    from legged_thermal.learning.export import export_policy
+    from legged_thermal.learning.runner import make_runner
+
+    if not args.checkpoint:
+        print("train.py: error: --export-only needs --checkpoint PATH")
+        return 2
+    checkpoint = Path(args.checkpoint)
+    env = A1ThermalEnv(replace(cfg, ["env.num_envs=1"]), device=device)
+    runner = make_runner(env, cfg.train, None, device)
+    runner.load(checkpoint)
+    path = export_policy(runner.alg.get_policy(), env.policy_spec(), checkpoint.parent / "exported")
+    print(f"exported {checkpoint} to {path} (+ policy.json)")
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     """Train (or ``--dry-run``) the task of ``args``; returns the exit code."""
     from legged_thermal.config import ConfigError
@@ -86,6 +119,8 @@ def main(args: argparse.Namespace) -> int:
     from legged_thermal.provenance import run_info
     from legged_thermal.telemetry import McapWriter
 
+    if args.export_only:
+        return export_only(args, cfg, device)
     run_dir = run_dir_for(args)
     resume_from = Path(args.checkpoint) if args.checkpoint else None
     if args.resume and resume_from is None:

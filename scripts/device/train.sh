@@ -10,5 +10,5 @@ python train.py --task "$task" --preset fast --run-name fast --log-root "$RUNS" 
 mkdir -p "$OUT/$task"
 cp "$run"/exported/policy.* "$run"/config.toml "$run"/run_info.json "$OUT/$task/" 2>/dev/null
 cp "$(ls -v "$run"/model_*.pt | tail -1)" "$OUT/$task/"
-cp "$run"/train.mcap "$OUT/$task/" 2>/dev/null
+cp "$run"/train*.mcap "$OUT/$task/" 2>/dev/null
 ls -la "$OUT/$task"
