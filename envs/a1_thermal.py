@@ -99,11 +99,15 @@ class A1ThermalEnv(VecEnv):
         self.all_env_ids = torch.arange(n, device=dev)
         self.default_joint_pos = self.sim.default_joint_pos.to(dev)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
+        self.common_step_counter = 0
+        """Control steps taken by every env since the start of training (drives the curriculum)."""
         self.actions = torch.zeros(n, 12, device=dev)
         self.joint_targets = self.default_joint_pos.repeat(n, 1)
         self.prev_actions = torch.zeros(n, 12, device=dev)
         self.prev_prev_actions = torch.zeros(n, 12, device=dev)
         self.last_joint_vel = torch.zeros(n, 12, device=dev)
+        self.foot_air_time = torch.zeros(n, 4, device=dev)
+        self.last_foot_contact = torch.zeros(n, 4, dtype=torch.bool, device=dev)
         self.commands = torch.zeros(n, 3, device=dev)
         self.reported_temperature = torch.zeros(n, 12, device=dev)
         self.history = torch.zeros(n, env_cfg.observations.history_length, FRAME_DIM, device=dev)
@@ -118,6 +122,7 @@ class A1ThermalEnv(VecEnv):
 
         self._scales = self._frame_scales()
         self._noise = self._frame_noise()
+        self._update_curriculum()
         self.randomisation.apply("startup", self, self.all_env_ids)
         self.reset_envs(self.all_env_ids)
         frame = self._frame()
@@ -144,6 +149,8 @@ class A1ThermalEnv(VecEnv):
         temperature, dTdt = self.thermal.step(self.sim.torque_rms, torch.abs(self.sim.joint_vel))
         self._update_reported_temperature(temperature)
         self.episode_length_buf += 1
+        self.common_step_counter += 1
+        self._update_curriculum()
         self.randomisation.step(self)
         self._resample_commands(self._command_due())
 
@@ -191,10 +198,16 @@ class A1ThermalEnv(VecEnv):
         self.prev_actions[env_ids] = 0.0
         self.prev_prev_actions[env_ids] = 0.0
         self.last_joint_vel[env_ids] = joint_vel
+        self.foot_air_time[env_ids] = 0.0
+        self.last_foot_contact[env_ids] = False
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         mask[env_ids] = True
         self._resample_commands(mask)
         return log
+
+    def _update_curriculum(self) -> None:
+        ramp = self.cfg.env.randomisation_ramp_steps
+        self.randomisation.set_curriculum(self.common_step_counter / ramp if ramp > 0 else 1.0)
 
     # ------------------------------------------------------------------------------------------ commands
 
@@ -223,8 +236,20 @@ class A1ThermalEnv(VecEnv):
         alpha = 1.0 if lag <= 0.0 else 1.0 - math.exp(-self.dt / lag)
         self.reported_temperature += alpha * (temperature - self.reported_temperature)
 
+    def _update_air_time(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(contact, swing time ending with this step's touchdowns) per foot, both (N, 4)."""
+        contact = self.sim.foot_contact
+        settled = contact | self.last_foot_contact  # one-step filter of contact flicker (legged_gym)
+        self.foot_air_time += self.dt
+        touchdown = settled & (self.foot_air_time > self.dt) & ~self.last_foot_contact
+        swing = self.foot_air_time * touchdown
+        self.foot_air_time *= ~settled
+        self.last_foot_contact = contact
+        return contact, swing
+
     def _step_data(self, temperature: torch.Tensor, dTdt: torch.Tensor) -> StepData:
         sim = self.sim
+        contact, swing = self._update_air_time()
         base_pos = sim.base_pos
         foot_rel_w = sim.foot_pos_w - base_pos.unsqueeze(1)
         quat = sim.base_quat.unsqueeze(1).expand(-1, foot_rel_w.shape[1], -1)
@@ -243,6 +268,8 @@ class A1ThermalEnv(VecEnv):
             prev_prev_actions=self.prev_prev_actions,
             foot_pos_b=quat_rotate_inverse(quat, foot_rel_w),
             foot_vel_w=sim.foot_vel_w,
+            foot_contact=contact,
+            foot_air_time=swing,
             motor_temperature=temperature,
             motor_dTdt=dTdt,
             terminated=torch.zeros(self.num_envs, dtype=torch.bool, device=self.device),
@@ -267,6 +294,7 @@ class A1ThermalEnv(VecEnv):
         log["tracking/lin_vel_xy_error"] = lin_err.mean()
         log["tracking/ang_vel_z_error"] = torch.abs(data.command[:, 2] - data.base_ang_vel_b[:, 2]).mean()
         log.update(self.randomisation.log())
+        log["randomisation/curriculum"] = torch.tensor(self.randomisation.scale)
         return log
 
     # ----------------------------------------------------------------------------------------- observations

@@ -108,6 +108,9 @@ class EnvConfig:
     """Joint target = default pose + action_scale * action [rad]."""
     action_clip: float = 100.0
     """Actions are clipped to +-this before scaling [-]."""
+    randomisation_ramp_steps: int = 0
+    """Randomisation curriculum: the ranges grow linearly from each term's nominal value to the full range
+    over this many control steps of every env (iterations x steps per env); 0 = full ranges at once."""
     commands: CommandConfig = field(default_factory=CommandConfig)
     observations: ObservationConfig = field(default_factory=ObservationConfig)
     terminations: TerminationConfig = field(default_factory=TerminationConfig)

@@ -40,6 +40,9 @@ class RandomisationParams:
     """Period of interval mode [s]."""
     range: tuple[float, float] = (0.0, 0.0)
     """Uniform sampling range [min, max] (units per term)."""
+    nominal: float | None = None
+    """The unrandomised value. With a curriculum (``env.randomisation_ramp_steps``) the range grows from
+    this value to ``range``; None keeps the full range from the start."""
 
 
 class RandomisationTerm:
@@ -54,10 +57,21 @@ class RandomisationTerm:
         self.params = params
         self.generator = torch.Generator(device=device)
         self.generator.manual_seed(seed + zlib.crc32(name.encode()))
+        self.scale = 1.0
+        """Curriculum progress in [0, 1]: the fraction of the range (around ``nominal``) in use."""
+
+    @property
+    def current_range(self) -> tuple[float, float]:
+        """The range in use: ``range`` shrunk towards ``nominal`` by the curriculum ``scale``."""
+        lo, hi = self.params.range
+        nominal = self.params.nominal
+        if nominal is None or self.scale >= 1.0:
+            return lo, hi
+        return nominal + self.scale * (lo - nominal), nominal + self.scale * (hi - nominal)
 
     def sample(self, n: int, device: torch.device) -> torch.Tensor:
-        """``n`` values uniform in the range, shape (n, *shape)."""
-        lo, hi = self.params.range
+        """``n`` values uniform in the current range, shape (n, *shape)."""
+        lo, hi = self.current_range
         u = torch.rand((n, *self.shape), generator=self.generator, device=device)
         return lo + (hi - lo) * u
 
@@ -74,6 +88,7 @@ class PayloadMassParams(RandomisationParams):
     mode: Mode = "startup"
     range: tuple[float, float] = (0.0, 4.0)
     """Extra mass on the trunk [kg]."""
+    nominal: float | None = 0.0
 
 
 @RANDOMISATION_TERMS.register("payload_mass")
@@ -94,6 +109,7 @@ class ComDisplacementParams(RandomisationParams):
     mode: Mode = "startup"
     range: tuple[float, float] = (-0.1, 0.1)
     """Displacement of the trunk's centre of mass per axis [m]."""
+    nominal: float | None = 0.0
 
 
 @RANDOMISATION_TERMS.register("com_displacement")
@@ -114,6 +130,7 @@ class ComDisplacement(RandomisationTerm):
 class ExternalForceParams(RandomisationParams):
     range: tuple[float, float] = (-30.0, 30.0)
     """Persistent force on the trunk per world axis [N]."""
+    nominal: float | None = 0.0
 
 
 @RANDOMISATION_TERMS.register("external_force")
@@ -135,6 +152,7 @@ class GroundFrictionParams(RandomisationParams):
     mode: Mode = "startup"
     range: tuple[float, float] = (0.2, 1.25)
     """Friction coefficient of the robot-ground contact [-]."""
+    nominal: float | None = 1.0
 
 
 @RANDOMISATION_TERMS.register("ground_friction")
@@ -153,6 +171,7 @@ class GroundFriction(RandomisationTerm):
 class InitialJointPositionsParams(RandomisationParams):
     range: tuple[float, float] = (0.5, 1.5)
     """Scale of the nominal (default) joint positions at reset [-]."""
+    nominal: float | None = 1.0
 
 
 @RANDOMISATION_TERMS.register("initial_joint_positions")
@@ -172,6 +191,7 @@ class InitialJointPositions(RandomisationTerm):
 class SystemDelayParams(RandomisationParams):
     range: tuple[float, float] = (0.0, 3.0)
     """Delay of the joint targets [control steps]; sampled as whole steps."""
+    nominal: float | None = 0.0
 
 
 @RANDOMISATION_TERMS.register("system_delay")
@@ -181,9 +201,9 @@ class SystemDelay(RandomisationTerm):
     Params = SystemDelayParams
 
     def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        lo, hi = self.params.range
+        lo, hi = self.current_range
         steps = torch.randint(
-            int(lo), int(hi) + 1, (len(env_ids),), generator=self.generator, device=env.device
+            round(lo), round(hi) + 1, (len(env_ids),), generator=self.generator, device=env.device
         )
         env.sim.set_action_delay(env_ids, steps)
         return steps.float()
@@ -193,6 +213,7 @@ class SystemDelay(RandomisationTerm):
 class MotorStrengthParams(RandomisationParams):
     range: tuple[float, float] = (0.8, 1.2)
     """Scale of every motor's torque [-]."""
+    nominal: float | None = 1.0
 
 
 @RANDOMISATION_TERMS.register("motor_strength")
@@ -264,6 +285,13 @@ class RandomisationManager:
         ]
         self.time_since_interval = {t.name: 0.0 for t in self.terms if t.params.mode == "interval"}
         self.last_samples: dict[str, torch.Tensor] = {}
+        self.scale = 1.0
+
+    def set_curriculum(self, scale: float) -> None:
+        """Use the fraction ``scale`` (clipped to [0, 1]) of every term's range around its nominal value."""
+        self.scale = min(max(scale, 0.0), 1.0)
+        for term in self.terms:
+            term.scale = self.scale
 
     def apply(self, mode: Mode, env: A1ThermalEnv, env_ids: torch.Tensor) -> None:
         """Run every term of ``mode`` for ``env_ids``."""

@@ -48,6 +48,10 @@ class StepData:
     """(N, 4, 3) foot positions relative to the base, in the base frame [m]."""
     foot_vel_w: torch.Tensor
     """(N, 4, 3) foot velocities, world frame [m/s]."""
+    foot_contact: torch.Tensor
+    """(N, 4) bool: the foot touches the ground."""
+    foot_air_time: torch.Tensor
+    """(N, 4) duration of the swing that ended with a touchdown this step, else 0 [s]."""
     motor_temperature: torch.Tensor
     """(N, 12) true motor temperatures [C]."""
     motor_dTdt: torch.Tensor

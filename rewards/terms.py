@@ -175,3 +175,28 @@ class TorquesL2(RewardTerm):
 
     def __call__(self, data: StepData) -> torch.Tensor:
         return torch.sum(torch.square(data.joint_torque), dim=1)
+
+
+@dataclass(frozen=True)
+class FeetAirTimeParams(RewardParams):
+    target: float = 0.5
+    """Swing duration that earns nothing; longer swings earn, shorter ones cost [s]."""
+    min_command: float = 0.1
+    """Below this planar command the term is zero (no stepping asked for standing) [m/s]."""
+
+
+@REWARD_TERMS.register("feet_air_time")
+class FeetAirTime(RewardTerm):
+    """sum over touchdowns of (swing time - target), while a planar command is given (legged_gym).
+
+    Not in the paper; it makes a stepping gait appear early in short training runs. Off by default.
+    """
+
+    Params = FeetAirTimeParams
+    params: FeetAirTimeParams
+
+    def __call__(self, data: StepData) -> torch.Tensor:
+        touchdown = data.foot_air_time > 0.0
+        reward = torch.sum((data.foot_air_time - self.params.target) * touchdown, dim=1)
+        moving = torch.linalg.vector_norm(data.command[:, :2], dim=1) > self.params.min_command
+        return reward * moving

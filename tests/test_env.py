@@ -118,3 +118,31 @@ def test_every_task_creates_resets_and_steps(task: str) -> None:
     for _ in range(3):
         obs, rew, _, _ = env.step(torch.randn(2, 12))
     assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
+
+
+def test_randomisation_curriculum_grows_ranges_from_nominal(env) -> None:
+    ids = torch.arange(NUM_ENVS)
+    try:
+        env.randomisation.set_curriculum(0.0)
+        env.randomisation.apply("reset", env, ids)
+        samples = env.randomisation.last_samples
+        assert torch.all(samples["external_force"] == 0.0)
+        assert torch.all(samples["motor_strength"] == 1.0) and torch.all(samples["system_delay"] == 0.0)
+        assert samples["initial_motor_temperature"].max() > 45.0  # no nominal: always the full range
+        env.randomisation.set_curriculum(0.5)
+        env.randomisation.apply("reset", env, ids)
+        assert samples["external_force"].abs().max() <= 15.0
+        assert samples["motor_strength"].min() >= 0.9 and samples["motor_strength"].max() <= 1.1
+    finally:
+        env.randomisation.set_curriculum(1.0)
+
+
+def test_air_time_is_reported_at_touchdown(env) -> None:
+    for _ in range(30):  # the robots drop from the spawn height onto their feet
+        env.step(torch.zeros(NUM_ENVS, 12))
+    env.last_foot_contact[:] = False
+    env.foot_air_time[:] = 0.3
+    contact, swing = env._update_air_time()
+    assert contact.any()
+    assert torch.allclose(swing[contact], torch.full_like(swing[contact], 0.3 + env.dt))
+    assert torch.all(swing[~contact] == 0.0)

@@ -43,6 +43,8 @@ def make_data(n: int = 2, **changes: object) -> StepData:
         prev_prev_actions=zeros(12),
         foot_pos_b=torch.full((n, 4, 3), -0.2),
         foot_vel_w=zeros(4, 3),
+        foot_contact=torch.ones(n, 4, dtype=torch.bool),
+        foot_air_time=zeros(4),
         motor_temperature=torch.full((n, 12), 40.0),
         motor_dTdt=zeros(12),
         terminated=torch.zeros(n, dtype=torch.bool),
@@ -142,3 +144,11 @@ def test_manager_scales_skips_zero_weights_and_sums_episodes() -> None:
     assert manager.episode_sums["base_height_l2"].tolist() == pytest.approx([0.0, 0.0])
     assert manager.episode_sums["termination"].tolist() == pytest.approx([-8.0, 0.0])
     assert "termination" in manager.table()
+
+
+def test_feet_air_time_rewards_long_swings_only_when_commanded() -> None:
+    swing = torch.tensor([[0.7, 0.0, 0.3, 0.0], [0.7, 0.0, 0.0, 0.0]])
+    command = torch.tensor([[0.5, 0.0, 0.0], [0.05, 0.0, 0.0]])  # the second env is asked to stand
+    data = make_data(foot_air_time=swing, command=command)
+    value = term("feet_air_time", target=0.5, min_command=0.1)(data)
+    assert value.tolist() == pytest.approx([(0.7 - 0.5) + (0.3 - 0.5), 0.0])

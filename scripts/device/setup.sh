@@ -5,6 +5,11 @@ export PYTHONPATH=/tmp/site
 export NCCL_NVLS_ENABLE=0
 export RUNS=${RUNS:-/tmp/lt_runs}
 mkdir -p "$RUNS" "$OUT"
-pip install -q --no-deps --no-build-isolation -e . >/dev/null 2>&1 || pip install --no-deps --no-build-isolation -e .
+pip install -q --no-deps --no-build-isolation -e . 2>&1 | tail -3
+# The device's setuptools makes a lenient editable install that ignores package_dir; link the mapped
+# folders into the package on this (throw-away) copy of the checkout instead.
+python -c "import legged_thermal.envs" 2>/dev/null || for d in envs rewards thermal resources; do
+  [ -e "legged_thermal/$d" ] || ln -s "../$d" "legged_thermal/$d"; done
+python -c "import legged_thermal.envs" || { echo "install failed"; exit 4; }
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 quiet() { grep -v -E '^Module |^Warp |^   |took [0-9.]+ ms|Storing git diff' ; }
