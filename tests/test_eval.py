@@ -129,5 +129,5 @@ def test_play_writes_mcap_and_plots(exported_policy: Path, tmp_path: Path) -> No
 def test_missing_policy_json_is_a_clear_error(exported_policy: Path, tmp_path: Path) -> None:
     lonely = tmp_path / "policy.pt"
     lonely.write_bytes(exported_policy.read_bytes())
-    with pytest.raises(FileNotFoundError, match="no policy.json beside it"):
+    with pytest.raises(FileNotFoundError, match=r"no policy\.json beside it"):
         endurance_main(["--policy", str(lonely), "--minutes", "0.01", "--device", "cpu"])
