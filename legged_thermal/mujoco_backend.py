@@ -24,7 +24,6 @@ import numpy as np
 import torch
 
 from legged_thermal.sim.a1_sim import (
-    CONTACT_THRESHOLD,
     FOOT_NAMES,
     FOOT_OFFSET,
     JOINT_NAMES,
@@ -33,6 +32,7 @@ from legged_thermal.sim.a1_sim import (
     default_joint_pos,
 )
 from legged_thermal.sim.config import SimConfig
+from legged_thermal.sim.contacts import ContactFlags
 
 CALF_NAMES = ["FR_calf", "FL_calf", "RR_calf", "RL_calf"]
 DELAY_SLOTS = 4
@@ -49,7 +49,7 @@ def _rows(x: torch.Tensor, count: int, width: int) -> np.ndarray:
     return x.detach().cpu().double().numpy().reshape(count, width)
 
 
-class MujocoA1Sim:
+class MujocoA1Sim(ContactFlags):
     """N A1 robots on a plane in MuJoCo (C), stepped with the project's PD law.
 
     Args:
@@ -428,21 +428,6 @@ class MujocoA1Sim:
     def total_mass(self) -> torch.Tensor:
         """(N,) robot mass including the payload [kg]."""
         return torch.tensor(self._total_mass, dtype=torch.float32)
-
-    @property
-    def foot_contact(self) -> torch.Tensor:
-        """(N, 4) bool: foot ground-reaction force above ``CONTACT_THRESHOLD``."""
-        return self.foot_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
-
-    @property
-    def trunk_contact(self) -> torch.Tensor:
-        """(N,) bool: the trunk touches the ground."""
-        return self.trunk_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
-
-    @property
-    def thigh_contact(self) -> torch.Tensor:
-        """(N, 4) bool: each thigh touches the ground."""
-        return self.thigh_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
 
     def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:
         """Ground height [m] under ``xy`` (..., 2): 0 (plane)."""

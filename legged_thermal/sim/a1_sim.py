@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from legged_thermal.sim.config import SimConfig
+from legged_thermal.sim.contacts import ContactFlags
 from legged_thermal.sim.terrain import HeightfieldTerrain, make_heightfield, spawn_grid
 
 JOINT_NAMES = [f"{leg}_{part}" for leg in ("FR", "FL", "RR", "RL") for part in ("hip", "thigh", "calf")]
@@ -34,8 +35,6 @@ FOOT_NAMES = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
 THIGH_NAMES = ["FR_thigh", "FL_thigh", "RR_thigh", "RL_thigh"]
 FOOT_OFFSET = (0.0, 0.0, -0.2)
 """Foot sphere centre in the calf frame [m]."""
-CONTACT_THRESHOLD = 1.0
-"""Force magnitude above which a body counts as touching the ground [N]."""
 
 
 def a1_mjcf_path() -> Path:
@@ -72,7 +71,7 @@ def quat_rotate_inverse(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     return quat_rotate(torch.cat([-q[..., :3], q[..., 3:4]], dim=-1), v)
 
 
-class A1Sim:
+class A1Sim(ContactFlags):
     """``num_envs`` A1 robots, each in its own Newton world, stepped together.
 
     Args:
@@ -617,21 +616,6 @@ class A1Sim:
     def total_mass(self) -> torch.Tensor:
         """(N,) robot mass including the payload [kg]."""
         return self._body_mass.sum(dim=1)
-
-    @property
-    def foot_contact(self) -> torch.Tensor:
-        """(N, 4) bool: foot ground-reaction force above ``CONTACT_THRESHOLD``."""
-        return self.foot_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
-
-    @property
-    def trunk_contact(self) -> torch.Tensor:
-        """(N,) bool: the trunk box touches the ground (termination signal)."""
-        return self.trunk_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
-
-    @property
-    def thigh_contact(self) -> torch.Tensor:
-        """(N, 4) bool: each thigh capsule touches the ground."""
-        return self.thigh_contact_force.norm(dim=-1) > CONTACT_THRESHOLD
 
     def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:
         """Ground height [m] under world points ``xy`` (..., 2) [m]: bilinear on the heightfield, 0 on plane.
