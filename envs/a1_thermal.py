@@ -187,6 +187,8 @@ class A1ThermalEnv(VecEnv):
         self.reset_motor_temperature[env_ids] = self.cfg.env.thermal.initial_temperature
         self.reset_ambient[env_ids] = self.cfg.env.thermal.ambient
         self.randomisation.apply("reset", self, env_ids)
+        log.update(self.randomisation.log())  # the samples change only at resets and intervals
+        log["randomisation/curriculum"] = torch.tensor(self.randomisation.scale)
         lo, hi = self.sim.joint_limits[:, 0], self.sim.joint_limits[:, 1]
         joint_pos = torch.clamp(self.reset_joint_pos[env_ids], lo, hi)
         joint_vel = torch.zeros_like(joint_pos)
@@ -286,15 +288,13 @@ class A1ThermalEnv(VecEnv):
 
     def _step_log(self, data: StepData) -> dict[str, torch.Tensor]:
         temperature = data.motor_temperature
-        log = {f"reward/{name}": value.mean() for name, value in self.reward_manager.last_values.items()}
+        log = self.reward_manager.step_means()
         log["thermal/max_temperature_C"] = temperature.max()
         log["thermal/mean_temperature_C"] = temperature.mean()
         log["thermal/frac_motors_above_tmax"] = (temperature > self.t_max).float().mean()
         lin_err = torch.linalg.vector_norm(data.command[:, :2] - data.base_lin_vel_b[:, :2], dim=1)
         log["tracking/lin_vel_xy_error"] = lin_err.mean()
         log["tracking/ang_vel_z_error"] = torch.abs(data.command[:, 2] - data.base_ang_vel_b[:, 2]).mean()
-        log.update(self.randomisation.log())
-        log["randomisation/curriculum"] = torch.tensor(self.randomisation.scale)
         return log
 
     # ----------------------------------------------------------------------------------------- observations

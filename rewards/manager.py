@@ -12,11 +12,14 @@ from legged_thermal.rewards.base import REWARD_TERMS, RewardParams, RewardTerm, 
 class RewardManager:
     """Sums the active (non-zero weight) reward terms of a config table.
 
+    The weighted values of all terms live in one (terms, N) tensor, so that the total, the episode sums
+    and the logged means take one operation each rather than one per term.
+
     Args:
         table: term name -> params (the ``rewards`` table of the task config).
         num_envs: number of envs.
         dt: control period [s]; every term is scaled by weight * dt.
-        device: torch device of the episode sums.
+        device: torch device of the buffers.
     """
 
     def __init__(self, table: Mapping[str, RewardParams], num_envs: int, dt: float, device: torch.device):
@@ -24,27 +27,43 @@ class RewardManager:
         self.terms: dict[str, RewardTerm] = {
             name: REWARD_TERMS.get(name)(params) for name, params in table.items() if params.weight != 0.0
         }
-        self.episode_sums = {name: torch.zeros(num_envs, device=device) for name in self.terms}
-        self.last_values: dict[str, torch.Tensor] = {}
+        self.names = list(self.terms)
+        self._scale = torch.tensor(
+            [[term.params.weight * dt] for term in self.terms.values()], device=device
+        ).reshape(len(self.names), 1)
+        self._values = torch.zeros(len(self.names), num_envs, device=device)
+        self._sums = torch.zeros(len(self.names), num_envs, device=device)
+
+    @property
+    def last_values(self) -> dict[str, torch.Tensor]:
+        """This step's weighted value (N,) of each term."""
+        return dict(zip(self.names, self._values, strict=True))
+
+    @property
+    def episode_sums(self) -> dict[str, torch.Tensor]:
+        """Each term's weighted sum (N,) over the current episodes."""
+        return dict(zip(self.names, self._sums, strict=True))
 
     def compute(self, data: StepData) -> torch.Tensor:
         """The total reward (N,) of this step; the weighted terms are kept in ``last_values``."""
-        total = torch.zeros_like(data.base_height)
-        for name, term in self.terms.items():
-            value = term(data) * (term.params.weight * self.dt)
-            self.last_values[name] = value
-            self.episode_sums[name] += value
-            total += value
-        return total
+        for i, term in enumerate(self.terms.values()):
+            self._values[i] = term(data)
+        self._values *= self._scale
+        self._sums += self._values
+        return self._values.sum(dim=0)
+
+    def step_means(self) -> dict[str, torch.Tensor]:
+        """Mean over envs of each weighted term this step, as ``reward/<name>``."""
+        means = self._values.mean(dim=1)
+        return {f"reward/{name}": means[i] for i, name in enumerate(self.names)}
 
     def reset(self, env_ids: torch.Tensor, episode_length_s: float) -> dict[str, torch.Tensor]:
         """Zero the sums of ``env_ids`` and return their means per second of episode, for logging."""
-        log = {}
-        for name, term in self.terms.items():
-            log[f"episode_reward/{name}"] = torch.mean(self.episode_sums[name][env_ids]) / episode_length_s
-            self.episode_sums[name][env_ids] = 0.0
+        means = self._sums[:, env_ids].mean(dim=1) / episode_length_s
+        self._sums[:, env_ids] = 0.0
+        for term in self.terms.values():
             term.reset(env_ids)
-        return log
+        return {f"episode_reward/{name}": means[i] for i, name in enumerate(self.names)}
 
     def table(self) -> str:
         """A printable table of the active terms and their weights."""
