@@ -146,3 +146,15 @@ def test_air_time_is_reported_at_touchdown(env) -> None:
     assert contact.any()
     assert torch.allclose(swing[contact], torch.full_like(swing[contact], 0.3 + env.dt))
     assert torch.all(swing[~contact] == 0.0)
+
+
+def test_randomisation_reaches_the_simulator(env) -> None:
+    """Payload, external force and delay samples are the values in the simulator afterwards."""
+    ids = torch.arange(NUM_ENVS)
+    nominal_mass = env.sim.total_mass - env.payload_mass
+    env.randomisation.apply("startup", env, ids)
+    env.randomisation.apply("reset", env, ids)
+    samples = env.randomisation.last_samples
+    assert torch.allclose(env.sim.total_mass, nominal_mass + samples["payload_mass"], atol=1e-4)
+    assert torch.allclose(env.sim.external_force_w, samples["external_force"])
+    assert torch.equal(env.sim._delay_t.long().cpu(), samples["system_delay"].long())
