@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime
 import importlib.metadata
+import os
 import platform
 import subprocess
 import sys
@@ -15,7 +16,11 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def git_commit() -> str:
-    """The checkout's commit, with ``-dirty`` when there are uncommitted changes; ``unknown`` outside git."""
+    """The checkout's commit, with ``-dirty`` when there are uncommitted changes.
+
+    Outside a git checkout (a copy of the tree on another machine) it is ``$LEGGED_THERMAL_GIT_COMMIT``
+    when set, else ``unknown``.
+    """
     try:
         commit = subprocess.run(
             ["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
@@ -27,7 +32,7 @@ def git_commit() -> str:
             check=True,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+        return os.environ.get("LEGGED_THERMAL_GIT_COMMIT", "unknown")
     return commit + ("-dirty" if dirty else "")
 
 

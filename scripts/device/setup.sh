@@ -3,6 +3,8 @@
 test -f /tmp/site/.complete || { echo 'stage the devpack first'; exit 3; }
 export PYTHONPATH=/tmp/site
 export NCCL_NVLS_ENABLE=0
+# The copy of the tree here has no .git: pass the commit in, e.g. LEGGED_THERMAL_GIT_COMMIT=abc1234 bash ...
+export LEGGED_THERMAL_GIT_COMMIT=${LEGGED_THERMAL_GIT_COMMIT:-unknown}
 export RUNS=${RUNS:-/tmp/lt_runs}
 mkdir -p "$RUNS" "$OUT"
 pip install -q --no-deps --no-build-isolation -e . 2>&1 | tail -3
