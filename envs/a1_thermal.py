@@ -122,6 +122,8 @@ class A1ThermalEnv(VecEnv):
 
         self._scales = self._frame_scales()
         self._noise = self._frame_noise()
+        c = env_cfg.commands  # on the device once: a host-to-device copy each step would stall the GPU
+        self._command_ranges = torch.tensor([c.lin_vel_x, c.lin_vel_y, c.ang_vel_yaw], device=dev)
         self._update_curriculum()
         self.randomisation.apply("startup", self, self.all_env_ids)
         self.reset_envs(self.all_env_ids)
@@ -223,7 +225,7 @@ class A1ThermalEnv(VecEnv):
         """New uniform commands for the envs in ``mask`` (N,) bool, without a host sync."""
         c = self.cfg.env.commands
         u = torch.rand(self.num_envs, 4, generator=self.generator, device=self.device)
-        ranges = torch.tensor([c.lin_vel_x, c.lin_vel_y, c.ang_vel_yaw], device=self.device)
+        ranges = self._command_ranges
         new = ranges[:, 0] + (ranges[:, 1] - ranges[:, 0]) * u[:, :3]
         small = torch.linalg.vector_norm(new[:, :2], dim=1) < c.small_command_threshold
         new[:, :2] *= (~small).unsqueeze(1)

@@ -255,6 +255,9 @@ class A1Sim(ContactFlags):
         wp, n, dec = self._wp, self.num_envs, self.cfg.decimation
         dev = self._wp_device
         k = self._kernels
+        # Reset defaults on the device once: a host-to-device copy per reset would stall the GPU queue.
+        self._default_base_pos = torch.tensor([0.0, 0.0, self.cfg.base_init_height], device=self.device)
+        self._identity_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.device)
         self._targets_in = wp.zeros((n, k.NUM_JOINTS), dtype=wp.float32, device=dev)
         self._history = wp.zeros((k.DELAY_SLOTS, n, k.NUM_JOINTS), dtype=wp.float32, device=dev)
         self._delay = wp.zeros(n, dtype=wp.int32, device=dev)
@@ -492,9 +495,9 @@ class A1Sim(ContactFlags):
         dev = self.device
         zeros3 = torch.zeros(count, 3, device=dev)
         if base_pos is None:
-            base_pos = zeros3 + torch.tensor([0.0, 0.0, self.cfg.base_init_height], device=dev)
+            base_pos = self._default_base_pos.expand(count, 3)
         if base_quat is None:
-            base_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=dev).expand(count, 4)
+            base_quat = self._identity_quat.expand(count, 4)
         base_quat = torch.nn.functional.normalize(base_quat.to(dev, torch.float32), dim=-1)
         lin = zeros3 if base_lin_vel is None else base_lin_vel.to(dev, torch.float32)
         ang = zeros3 if base_ang_vel is None else base_ang_vel.to(dev, torch.float32)
