@@ -4,7 +4,7 @@ A term has a frozen ``Params`` dataclass with its range and its ``mode``:
 
 - ``startup``: sampled once for every env when the environment is built,
 - ``reset``: sampled for the envs being reset, before their new episode starts,
-- ``interval``: sampled for every env each ``interval_s`` seconds.
+- ``interval``: sampled for every env at startup and then each ``interval_s`` seconds.
 
 ``__call__(env, env_ids)`` samples with the term's own seeded generator, writes the values where they
 act (simulator hooks, the thermal reset state, the env's reset joint state) and returns what it sampled,
@@ -294,9 +294,10 @@ class RandomisationManager:
             term.scale = self.scale
 
     def apply(self, mode: Mode, env: A1ThermalEnv, env_ids: torch.Tensor) -> None:
-        """Run every term of ``mode`` for ``env_ids``."""
+        """Run every term of ``mode`` for ``env_ids``; ``startup`` also runs the interval-mode terms, so that
+        they hold a sampled value from the start rather than the nominal one until their first interval."""
         for term in self.terms:
-            if term.params.mode == mode:
+            if term.params.mode == mode or (mode == "startup" and term.params.mode == "interval"):
                 self.last_samples[term.name] = term(env, env_ids)
 
     def step(self, env: A1ThermalEnv) -> None:

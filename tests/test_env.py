@@ -158,3 +158,19 @@ def test_randomisation_reaches_the_simulator(env) -> None:
     assert torch.allclose(env.sim.total_mass, nominal_mass + samples["payload_mass"], atol=1e-4)
     assert torch.allclose(env.sim.external_force_w, samples["external_force"])
     assert torch.equal(env.sim._delay_t.long().cpu(), samples["system_delay"].long())
+
+
+def test_interval_terms_sample_at_startup_and_on_their_period() -> None:
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+    cfg = task_config(
+        "a1_thermal",
+        'randomisation.payload_mass.mode="interval"',
+        "randomisation.payload_mass.interval_s=0.1",
+    )
+    env = A1ThermalEnv(cfg, device="cpu")
+    first = env.payload_mass.clone()
+    assert (first > 0.0).all()  # sampled at startup, not left at the nominal 0 kg
+    for _ in range(round(0.1 / env.dt)):
+        env.step(torch.zeros(NUM_ENVS, 12))
+    assert not torch.equal(env.payload_mass, first)  # resampled for every env after interval_s
