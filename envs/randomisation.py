@@ -41,8 +41,9 @@ class RandomisationParams:
     range: tuple[float, float] = (0.0, 0.0)
     """Uniform sampling range [min, max] (units per term)."""
     nominal: float | None = None
-    """The unrandomised value. With a curriculum (``env.randomisation_ramp_steps``) the range grows from
-    this value to ``range``; None keeps the full range from the start."""
+    """The unrandomised value. With a curriculum (``env.randomisation_ramp_steps``) the range of a reset or
+    interval term grows from this value to ``range``; None (and startup mode, which samples only once)
+    keeps the full range from the start."""
 
 
 class RandomisationTerm:
@@ -65,7 +66,7 @@ class RandomisationTerm:
         """The range in use: ``range`` shrunk towards ``nominal`` by the curriculum ``scale``."""
         lo, hi = self.params.range
         nominal = self.params.nominal
-        if nominal is None or self.scale >= 1.0:
+        if nominal is None or self.scale >= 1.0 or self.params.mode == "startup":  # startup never resamples
             return lo, hi
         return nominal + self.scale * (lo - nominal), nominal + self.scale * (hi - nominal)
 

@@ -123,3 +123,13 @@ def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
         build(Outer, [tmp_path / "nope.toml"])
     with pytest.raises(ConfigError, match="invalid TOML"):
         build(Outer, [write(tmp_path, "name = ")])
+
+
+@pytest.mark.parametrize("preset", ["fast", "fast_light", "paper"])
+def test_presets_resolve_over_every_task(preset: str) -> None:
+    from legged_thermal.envs.config import TaskConfig
+    from legged_thermal.envs.tasks import PRESET_DIR, TASKS
+
+    for task in TASKS.names():
+        cfg = build(TaskConfig, [*TASKS.get(task).files(), PRESET_DIR / f"{preset}.toml"])
+        assert cfg.env.num_envs == 8192 and cfg.train.runner.max_iterations >= 400

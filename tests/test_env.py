@@ -129,6 +129,8 @@ def test_randomisation_curriculum_grows_ranges_from_nominal(env) -> None:
         assert torch.all(samples["external_force"] == 0.0)
         assert torch.all(samples["motor_strength"] == 1.0) and torch.all(samples["system_delay"] == 0.0)
         assert samples["initial_motor_temperature"].max() > 45.0  # no nominal: always the full range
+        env.randomisation.apply("startup", env, ids)
+        assert samples["payload_mass"].max() > 0.0  # startup samples once: always the full range
         env.randomisation.set_curriculum(0.5)
         env.randomisation.apply("reset", env, ids)
         assert samples["external_force"].abs().max() <= 15.0
