@@ -20,6 +20,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--num-envs", type=int, help="parallel envs (default: the task's, 64 on cpu)")
     parser.add_argument("--max-iterations", type=int, help="PPO iterations of this run (total, on resume)")
     parser.add_argument("--device", help="cuda, cuda:N or cpu (default: cuda when present, else cpu)")
+    parser.add_argument(
+        "--backend",
+        choices=("newton", "mujoco"),
+        default="newton",
+        help="newton (batched, GPU or CPU) or mujoco (plain MuJoCo, CPU only; faster than newton on a CPU)",
+    )
     parser.add_argument("--seed", type=int, help="random seed (default: the task's)")
     parser.add_argument("--run-name", help="run folder name under logs/<task>/ (default: date and time)")
     parser.add_argument("--resume", action="store_true", help="continue the latest checkpoint of --run-name")

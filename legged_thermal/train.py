@@ -102,7 +102,7 @@ def main(args: argparse.Namespace) -> int:
     """Train (or ``--dry-run``) the task of ``args``; returns the exit code."""
     from legged_thermal.config import ConfigError
 
-    device = args.device or default_device()
+    device = args.device or ("cpu" if args.backend == "mujoco" else default_device())
     try:
         cfg = resolve_config(args, device)
     except (ConfigError, FileNotFoundError) as e:
@@ -138,7 +138,7 @@ def main(args: argparse.Namespace) -> int:
     )
     (run_dir / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
 
-    env = A1ThermalEnv(cfg, device=device)
+    env = A1ThermalEnv(cfg, device=device, backend=args.backend)
     print(f"task {args.task}: {env.num_envs} envs on {info['device_name']}, run folder {run_dir}")
     with McapWriter(run_dir / "train.mcap", metadata={"run_info": json.dumps(info)}) as log:
         train(
