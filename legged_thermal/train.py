@@ -131,16 +131,26 @@ def main(args: argparse.Namespace) -> int:
     if resume_from is not None:
         load_checkpoint(resume_from)  # a clear error now for a missing or corrupt file, before the env
         print(f"resuming from {resume_from}")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.toml").write_text(to_toml(cfg))
     info = run_info(
-        device, cfg.seed, task=args.task, num_envs=cfg.env.num_envs, resumed_from=str(resume_from)
+        device,
+        cfg.seed,
+        task=args.task,
+        num_envs=cfg.env.num_envs,
+        world_size=world_size(),
+        resumed_from=str(resume_from),
     )
-    (run_dir / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
-
     env = A1ThermalEnv(cfg, device=device, backend=args.backend)
-    print(f"task {args.task}: {env.num_envs} envs on {info['device_name']}, run folder {run_dir}")
-    with McapWriter(run_dir / "train.mcap", metadata={"run_info": json.dumps(info)}) as log:
+    where = f"{info['device_name']} (rank {rank()} of {world_size()})"
+    print(f"task {args.task}: {env.num_envs} envs on {where}, run folder {run_dir}")
+    if rank() != 0:  # only rank 0 writes the run folder; rsl-rl logs and checkpoints on rank 0 only
+        train(env, cfg.train, run_dir, resume_from=resume_from, export_spec=env.policy_spec())
+        return 0
+    # A resumed command keeps the earlier commands' records and adds its own beside them.
+    suffix = "" if resume_from is None else f"_{datetime.datetime.now():%Y-%m-%d_%H-%M-%S}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / f"config{suffix}.toml").write_text(to_toml(cfg))
+    (run_dir / f"run_info{suffix}.json").write_text(json.dumps(info, indent=2) + "\n")
+    with McapWriter(run_dir / f"train{suffix}.mcap", metadata={"run_info": json.dumps(info)}) as log:
         train(
             env,
             cfg.train,

@@ -1,0 +1,90 @@
+"""train.py end to end on the CPU: every task trains two iterations, writes its run folder, and resumes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from legged_thermal.envs.tasks import TASKS
+from legged_thermal.telemetry import read_mcap
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def train(*args: str) -> subprocess.CompletedProcess:
+    command = [
+        sys.executable,
+        "train.py",
+        "--backend",
+        "mujoco",
+        "--num-envs",
+        "16",
+        "--set",
+        "train.runner.num_steps_per_env=8",
+        *args,
+    ]
+    return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)
+
+
+@pytest.mark.parametrize("task", TASKS.names())
+def test_two_iterations_write_the_run_folder(task: str, tmp_path: Path) -> None:
+    result = train("--task", task, "--max-iterations", "2", "--run-name", "r", "--log-root", str(tmp_path))
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    run = tmp_path / task / "r"
+    for name in (
+        "model_1.pt",
+        "config.toml",
+        "run_info.json",
+        "train.mcap",
+        "exported/policy.pt",
+        "exported/policy.json",
+    ):
+        assert (run / name).is_file(), name
+    info = json.loads((run / "run_info.json").read_text())
+    assert info["seed"] == 1 and info["task"] == task and "torch" in info["versions"]
+    scalars = read_mcap(run / "train.mcap")["/train/scalars"]
+    assert [t for t, _ in scalars] == [0.0, 1.0]
+    assert json.loads((run / "exported/policy.json").read_text())["task"] == task
+
+
+def test_resume_continues_the_latest_checkpoint(tmp_path: Path) -> None:
+    first = train(
+        "--task", "a1_baseline", "--max-iterations", "2", "--run-name", "r", "--log-root", str(tmp_path)
+    )
+    assert first.returncode == 0, first.stderr[-3000:]
+    second = train(
+        "--task",
+        "a1_baseline",
+        "--max-iterations",
+        "3",
+        "--run-name",
+        "r",
+        "--log-root",
+        str(tmp_path),
+        "--resume",
+    )
+    assert second.returncode == 0, second.stderr[-3000:]
+    run = tmp_path / "a1_baseline" / "r"
+    assert "resuming from" in second.stdout and "model_1.pt" in second.stdout
+    assert (run / "model_2.pt").is_file()
+    assert "it     2/3" in second.stdout  # the resumed command ran iteration 2 only
+    assert len(list(run.glob("train*.mcap"))) == 2  # the first command's log is kept
+
+
+def test_missing_checkpoint_is_a_clear_error(tmp_path: Path) -> None:
+    result = train(
+        "--task",
+        "a1_thermal",
+        "--checkpoint",
+        str(tmp_path / "model_9.pt"),
+        "--run-name",
+        "r",
+        "--log-root",
+        str(tmp_path),
+    )
+    assert result.returncode != 0
+    assert "model_9.pt" in result.stdout + result.stderr
