@@ -50,4 +50,7 @@ if __name__ == "__main__":
     arguments = parse_args()
     from legged_thermal.train import main
 
-    sys.exit(main(arguments))
+    try:
+        sys.exit(main(arguments))
+    except KeyboardInterrupt:
+        sys.exit(130)

@@ -6,6 +6,7 @@ import argparse
 import datetime
 import json
 import os
+import signal
 from pathlib import Path
 
 from legged_thermal.config import build, to_toml
@@ -98,8 +99,17 @@ def export_only(args: argparse.Namespace, cfg: TaskConfig, device: str) -> int:
     return 0
 
 
+def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(args: argparse.Namespace) -> int:
-    """Train (or ``--dry-run``) the task of ``args``; returns the exit code."""
+    """Train (or ``--dry-run``) the task of ``args``; returns the exit code.
+
+    SIGTERM (a cluster's preemption, ``kill``) is handled like Ctrl-C: the last completed iteration is
+    saved as a checkpoint and the MCAP log is finished before the process exits with code 130.
+    """
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     from legged_thermal.config import ConfigError
 
     device = args.device or ("cpu" if args.backend == "mujoco" else default_device())

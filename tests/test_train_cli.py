@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -88,3 +89,42 @@ def test_missing_checkpoint_is_a_clear_error(tmp_path: Path) -> None:
     )
     assert result.returncode != 0
     assert "model_9.pt" in result.stdout + result.stderr
+
+
+def test_sigterm_saves_a_checkpoint_and_finishes_the_log(tmp_path: Path) -> None:
+    command = [
+        sys.executable,
+        "train.py",
+        "--backend",
+        "mujoco",
+        "--num-envs",
+        "16",
+        "--task",
+        "a1_baseline",
+        "--max-iterations",
+        "1000",
+        "--run-name",
+        "r",
+        "--log-root",
+        str(tmp_path),
+        "--set",
+        "train.runner.num_steps_per_env=8",
+        "--set",
+        "train.runner.save_interval=1000",
+    ]
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    for line in process.stdout:  # type: ignore[union-attr]
+        lines.append(line)
+        if line.startswith("it     1/"):
+            process.send_signal(signal.SIGTERM)
+            break
+    output = "".join(lines) + process.communicate(timeout=300)[0]
+    assert process.returncode == 130, output[-3000:]
+    run = tmp_path / "a1_baseline" / "r"
+    latest = max(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    # rsl-rl saved iteration 0 (save_interval 1000); the interrupt saved the last completed one
+    assert int(latest.stem.split("_")[1]) >= 1
+    assert f"interrupted: saved {latest.name}" in output
+    scalars = read_mcap(run / "train.mcap")["/train/scalars"]  # finished, not truncated
+    assert len(scalars) >= 1

@@ -277,6 +277,8 @@ class _IterationLogger(Logger):
         self.console_keys = tuple(console_keys)
         self.on_iteration = on_iteration
         self.deadline: float | None = None
+        self.last_completed: int | None = None
+        """The last iteration whose update and logging finished (None before the first)."""
 
     def log(self, it: int, start_it: int, total_it: int, *args: Any, **kwargs: Any) -> None:
         """Log as rsl-rl does, recording every ``add_scalar``; then print and call back."""
@@ -301,6 +303,7 @@ class _IterationLogger(Logger):
             del writer.add_scalar
         if self.console == "concise":
             print(self._line(it, start_it, total_it, scalars), flush=True)
+        self.last_completed = it
         if self.on_iteration is not None:
             self.on_iteration(it, scalars)
         if self.deadline is not None and time.monotonic() > self.deadline:
@@ -387,6 +390,14 @@ class HIORunner(OnPolicyRunner):
         self.logger.deadline = time.monotonic() + 60.0 * max_minutes if max_minutes > 0 else None
         try:
             super().learn(num_learning_iterations, init_at_random_ep_len)
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM turned into one by train.py: keep what is done
+            done = self.logger.last_completed
+            if done is not None and self.logger.log_dir is not None:
+                self.current_learning_iteration = done
+                self.save(os.path.join(self.logger.log_dir, f"model_{done}.pt"))
+                self.logger.stop_logging_writer()
+                print(f"interrupted: saved model_{done}.pt; continue with --resume", flush=True)
+            raise
         except TimeBudgetReached as stop:
             self.current_learning_iteration = stop.iteration
             if self.logger.log_dir is not None:
