@@ -12,6 +12,9 @@ from legged_thermal.eval.endurance import DEFAULT_POLICY, Scenario
 
 def main(args: argparse.Namespace) -> int:
     """Play the policy of ``args``; returns the exit code."""
+    from legged_thermal.interrupts import interrupt_on_sigterm
+
+    interrupt_on_sigterm()
     from legged_thermal.eval.endurance import run
     from legged_thermal.eval.plots import make_plots
     from legged_thermal.eval.policy import load_checkpoint_for_eval, load_policy_for_eval, open_telemetry

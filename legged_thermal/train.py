@@ -6,13 +6,13 @@ import argparse
 import datetime
 import json
 import os
-import signal
 from pathlib import Path
 
 from legged_thermal.config import build, to_toml
 from legged_thermal.config import replace as replace_config
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import PRESET_DIR, TASKS
+from legged_thermal.interrupts import interrupt_on_sigterm
 
 CPU_NUM_ENVS = 64
 """Default env count on a CPU, where the task's thousands of envs would take minutes per iteration."""
@@ -99,17 +99,13 @@ def export_only(args: argparse.Namespace, cfg: TaskConfig, device: str) -> int:
     return 0
 
 
-def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def main(args: argparse.Namespace) -> int:
     """Train (or ``--dry-run``) the task of ``args``; returns the exit code.
 
     SIGTERM (a cluster's preemption, ``kill``) is handled like Ctrl-C: the last completed iteration is
     saved as a checkpoint and the MCAP log is finished before the process exits with code 130.
     """
-    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    interrupt_on_sigterm()
     from legged_thermal.config import ConfigError
 
     device = args.device or ("cpu" if args.backend == "mujoco" else default_device())

@@ -277,9 +277,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from legged_thermal.eval.policy import load_policy_for_eval, open_telemetry
+    from legged_thermal.interrupts import interrupt_on_sigterm
     from legged_thermal.provenance import run_info
     from legged_thermal.train import default_device
 
+    interrupt_on_sigterm()
     device = args.device or default_device()
     backend = args.backend or ("mujoco" if device.startswith("cpu") else "newton")
     scenario = Scenario(
