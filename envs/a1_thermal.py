@@ -80,7 +80,7 @@ class A1ThermalEnv(VecEnv):
         self.num_actions = 12
         self.sim = make_sim(backend, cfg, self.num_envs, device)
         self.device = self.sim.device
-        self.dt = cfg.sim.sim_dt * cfg.sim.decimation
+        self.dt = cfg.sim.control_dt
         self.max_episode_length = math.ceil(env_cfg.episode_length_s / self.dt)
         self.t_max = env_cfg.thermal.t_max
 

@@ -70,14 +70,14 @@ def run_dir_for(args: argparse.Namespace) -> Path:
 
 def print_terms(cfg: TaskConfig) -> None:
     """The active reward terms (key, weight) and randomisation terms (key, mode, range)."""
-    print("reward terms (key, weight):")
-    for name, params in cfg.rewards.items():
-        if params.weight != 0.0:
-            print(f"  {name:<26} {params.weight:>10g}")
-    print("randomisation terms (key, mode, range):")
-    for name, params in cfg.randomisation.items():
-        if params.enabled:
-            print(f"  {name:<26} {params.mode:<9} [{params.range[0]:g}, {params.range[1]:g}]")
+    import torch
+
+    from legged_thermal.envs.randomisation import RandomisationManager
+    from legged_thermal.rewards import RewardManager
+
+    cpu = torch.device("cpu")
+    print(RewardManager(cfg.rewards, 1, cfg.sim.control_dt, cpu).table())
+    print(RandomisationManager(cfg.randomisation, cpu, cfg.seed, cfg.sim.control_dt).table())
 
 
 def export_only(args: argparse.Namespace, cfg: TaskConfig, device: str) -> int:
