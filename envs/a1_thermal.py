@@ -15,7 +15,6 @@ default pose (12), joint velocities (12), reported motor temperatures (12), prev
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -30,7 +29,6 @@ from legged_thermal.sim.a1_sim import A1Sim, quat_rotate_inverse
 from legged_thermal.thermal import ThermalNetwork, load_thermal_params
 
 FRAME_DIM = 57
-CRITIC_DIM = FRAME_DIM + 6
 JOINT_GROUPS = ("joint_pos", "joint_vel", "motor_temperature", "last_action")
 BLOCK_AXES = {"command": ("vx", "vy", "yaw_rate")}
 
@@ -111,7 +109,6 @@ class A1ThermalEnv(VecEnv):
         self.commands = torch.zeros(n, 3, device=dev)
         self.reported_temperature = torch.zeros(n, 12, device=dev)
         self.history = torch.zeros(n, env_cfg.observations.history_length, FRAME_DIM, device=dev)
-        self.critic_obs = torch.zeros(n, CRITIC_DIM, device=dev)
         # State written by the randomisation terms (nominal values when a term is disabled).
         self.payload_mass = torch.zeros(n, device=dev)
         self.com_offset = torch.zeros(n, 3, device=dev)
@@ -156,10 +153,9 @@ class A1ThermalEnv(VecEnv):
         self.randomisation.step(self)
         self._resample_commands(self._command_due())
 
-        data = self._step_data(temperature, dTdt)
-        terminated = self._terminated(data)
+        terminated = self._terminated()
         time_outs = self.episode_length_buf >= self.max_episode_length
-        data = dataclasses.replace(data, terminated=terminated)
+        data = self._step_data(temperature, dTdt, terminated)
         rewards = self.reward_manager.compute(data)
         self.last_joint_vel.copy_(self.sim.joint_vel)
 
@@ -251,7 +247,7 @@ class A1ThermalEnv(VecEnv):
         self.last_foot_contact = contact
         return contact, swing
 
-    def _step_data(self, temperature: torch.Tensor, dTdt: torch.Tensor) -> StepData:
+    def _step_data(self, temperature: torch.Tensor, dTdt: torch.Tensor, terminated: torch.Tensor) -> StepData:
         sim = self.sim
         contact, swing = self._update_air_time()
         base_pos = sim.base_pos
@@ -276,14 +272,15 @@ class A1ThermalEnv(VecEnv):
             foot_air_time=swing,
             motor_temperature=temperature,
             motor_dTdt=dTdt,
-            terminated=torch.zeros(self.num_envs, dtype=torch.bool, device=self.device),
+            terminated=terminated,
             gamma_T=self.gamma_T,
         )
 
-    def _terminated(self, data: StepData) -> torch.Tensor:
+    def _terminated(self) -> torch.Tensor:
+        """(N,) bool: the episode ends by a failure this step (not a time-out)."""
         t = self.cfg.env.terminations
-        done = data.base_height < t.min_base_height
-        done |= -data.projected_gravity_b[:, 2] < t.max_tilt_cos
+        done = self.sim.base_height < t.min_base_height
+        done |= -self.sim.projected_gravity_b[:, 2] < t.max_tilt_cos
         if t.contact_bodies:
             done |= self.sim.trunk_contact | self.sim.thigh_contact.any(dim=1)
         return done
