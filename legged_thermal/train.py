@@ -134,8 +134,9 @@ def main(args: argparse.Namespace) -> int:
         if resume_from is None:
             print(f"train.py: error: --resume: no checkpoint model_*.pt in {run_dir}")
             return 2
-    if resume_from is not None:
-        load_checkpoint(resume_from)  # a clear error now for a missing or corrupt file, before the env
+    first_iteration = 0
+    if resume_from is not None:  # loaded now for a clear error on a missing or corrupt file, before the env
+        first_iteration = int(load_checkpoint(resume_from)["iter"]) + 1
         print(f"resuming from {resume_from}")
     info = run_info(
         device,
@@ -146,6 +147,7 @@ def main(args: argparse.Namespace) -> int:
         resumed_from=str(resume_from),
     )
     env = A1ThermalEnv(cfg, device=device, backend=args.backend)
+    env.common_step_counter = first_iteration * cfg.train.runner.num_steps_per_env  # the curriculum goes on
     where = f"{info['device_name']} (rank {rank()} of {world_size()})"
     print(f"task {args.task}: {env.num_envs} envs on {where}, run folder {run_dir}")
     if rank() != 0:  # only rank 0 writes the run folder; rsl-rl logs and checkpoints on rank 0 only

@@ -533,8 +533,6 @@ def train(
     if resume_from is not None:
         runner.load(resume_from)
     first = runner.current_learning_iteration
-    if hasattr(env, "common_step_counter"):  # a resumed run continues the env's curriculum where it was
-        env.common_step_counter = first * cfg.runner.num_steps_per_env
     runner.learn(
         cfg.runner.max_iterations - first,
         init_at_random_ep_len=cfg.runner.init_at_random_ep_len,
