@@ -16,8 +16,9 @@ from legged_thermal.telemetry import read_mcap
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def train(*args: str) -> subprocess.CompletedProcess:
-    command = [
+def train_command(*args: str) -> list[str]:
+    """train.py on plain MuJoCo with 16 envs and short rollouts, plus ``args``."""
+    return [
         sys.executable,
         "train.py",
         "--backend",
@@ -28,7 +29,10 @@ def train(*args: str) -> subprocess.CompletedProcess:
         "train.runner.num_steps_per_env=8",
         *args,
     ]
-    return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)
+
+
+def train(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(train_command(*args), cwd=ROOT, capture_output=True, text=True, timeout=900)
 
 
 @pytest.mark.parametrize("task", TASKS.names())
@@ -92,13 +96,7 @@ def test_missing_checkpoint_is_a_clear_error(tmp_path: Path) -> None:
 
 
 def test_sigterm_saves_a_checkpoint_and_finishes_the_log(tmp_path: Path) -> None:
-    command = [
-        sys.executable,
-        "train.py",
-        "--backend",
-        "mujoco",
-        "--num-envs",
-        "16",
+    command = train_command(
         "--task",
         "a1_baseline",
         "--max-iterations",
@@ -108,10 +106,8 @@ def test_sigterm_saves_a_checkpoint_and_finishes_the_log(tmp_path: Path) -> None
         "--log-root",
         str(tmp_path),
         "--set",
-        "train.runner.num_steps_per_env=8",
-        "--set",
         "train.runner.save_interval=1000",
-    ]
+    )
     process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = []
     for line in process.stdout:  # type: ignore[union-attr]
