@@ -10,8 +10,7 @@ Names are loaded lazily, so importing the package (or ``--help`` of its CLI) doe
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from legged_thermal.lazy import lazy_exports
 
 _EXPORTS = {
     "ThermalEdge": "params",
@@ -30,7 +29,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _EXPORTS)

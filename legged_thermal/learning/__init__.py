@@ -16,8 +16,7 @@ Names are imported lazily, so ``import legged_thermal.learning`` does not import
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from legged_thermal.lazy import lazy_exports
 
 _EXPORTS = {
     "HIOEncoder": "hio",
@@ -46,7 +45,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+__getattr__ = lazy_exports(__name__, _EXPORTS)

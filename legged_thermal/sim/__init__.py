@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from legged_thermal.lazy import lazy_exports
 from legged_thermal.sim.config import SimConfig
 
 if TYPE_CHECKING:
@@ -15,9 +16,4 @@ if TYPE_CHECKING:
 __all__ = ["A1Sim", "SimConfig"]
 
 
-def __getattr__(name: str):
-    if name == "A1Sim":
-        from legged_thermal.sim.a1_sim import A1Sim
-
-        return A1Sim
-    raise AttributeError(f"module 'legged_thermal.sim' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, {"A1Sim": "a1_sim"})
