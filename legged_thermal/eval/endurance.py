@@ -16,7 +16,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -53,33 +53,26 @@ class Scenario:
     """End early once every robot has stopped."""
 
 
-@dataclass
 class Tally:
-    """Per-env running sums over the steps each robot was walking (after warm-up)."""
+    """Per-env running sums (float64) over the steps each robot was walking, after warm-up."""
 
-    n: int
-    device: Any
-    steps: Any = field(init=False)
-    vx: Any = field(init=False)
-    vx_abs_err: Any = field(init=False)
-    vx_abs_err_instant: Any = field(init=False)
-    vx_window: Any = field(init=False)
-    tau_sq: Any = field(init=False)
-    height: Any = field(init=False)
-    pitch: Any = field(init=False)
-
-    def __post_init__(self) -> None:
+    def __init__(self, n: int, device: Any) -> None:
         import torch
 
-        z = lambda *shape: torch.zeros(self.n, *shape, device=self.device, dtype=torch.float64)  # noqa: E731
-        self.steps, self.vx, self.height, self.pitch = z(), z(), z(), z()
-        self.vx_abs_err, self.vx_abs_err_instant = z(), z()
-        self.tau_sq = z(12)
-        self.vx_window = z(WINDOW_STEPS)
+        def zeros(*shape: int) -> Any:
+            return torch.zeros(n, *shape, device=device, dtype=torch.float64)
+
+        self.steps, self.vx, self.height, self.pitch = zeros(), zeros(), zeros(), zeros()
+        self.vx_abs_err, self.vx_abs_err_instant = zeros(), zeros()
+        self.tau_sq = zeros(12)
+        self.vx_window = zeros(WINDOW_STEPS)
+        """Forward velocity of the last WINDOW_STEPS steps, a ring buffer [m/s]."""
 
 
 def scenario_overrides(scenario: Scenario) -> list[str]:
     """Config overrides that turn a training task into the evaluation scenario."""
+    from legged_thermal.envs.randomisation import RANDOMISATION_TERMS
+
     vx, vy, yaw = scenario.command
     return [
         f"env.num_envs={scenario.num_envs}",
@@ -94,14 +87,8 @@ def scenario_overrides(scenario: Scenario) -> list[str]:
         "env.commands.small_command_threshold=0.0",
         f"env.thermal.initial_temperature={scenario.init_temp}",
         f"env.thermal.ambient={scenario.ambient}",
-        *[f"randomisation.{name}.enabled=false" for name in _randomisation_names()],
+        *[f"randomisation.{name}.enabled=false" for name in RANDOMISATION_TERMS.names()],
     ]
-
-
-def _randomisation_names() -> list[str]:
-    from legged_thermal.envs.randomisation import RANDOMISATION_TERMS
-
-    return RANDOMISATION_TERMS.names()
 
 
 def make_env(task: str, scenario: Scenario, device: str, backend: str = "newton", extra: list[str] = ()):
