@@ -9,7 +9,6 @@ there. Heavy imports (torch, warp, newton) happen inside the mode functions so t
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import sys
 import time
@@ -51,17 +50,16 @@ def _gpu_memory_used_gb(device: str) -> float | None:
 
 
 def _header(args: argparse.Namespace, mode: str) -> dict[str, Any]:
-    from legged_thermal.provenance import device_name, git_commit, package_versions
+    """What was measured and where: the mode and size, then the run's provenance record."""
+    from legged_thermal.provenance import run_info
 
+    info = run_info(args.device, args.seed)
     return {
         "mode": mode,
-        "device": args.device,
-        "gpu_name": device_name(args.device),
         "num_envs": args.num_envs,
         "task": args.task,
-        "git_commit": git_commit(),
-        "versions": package_versions(),
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "gpu_name": info["device_name"],
+        **info,
     }
 
 
