@@ -23,14 +23,9 @@ def load_policy_for_eval(
 
     The policy's ``policy.json`` must match the env's observation layout, or this raises.
     """
-    from legged_thermal.learning.export import load_exported_policy
+    from legged_thermal.learning.export import load_exported_policy, read_policy_spec
 
-    spec_path = policy_path.with_name("policy.json")
-    if not policy_path.is_file():
-        raise FileNotFoundError(f"policy not found: {policy_path}")
-    if not spec_path.is_file():
-        raise FileNotFoundError(f"{policy_path}: no policy.json beside it (expected {spec_path})")
-    task = json.loads(spec_path.read_text()).get("task", "a1_thermal")
+    task = read_policy_spec(policy_path)[1].get("task", "a1_thermal")
     env = make_env(task, scenario, device, backend=backend, extra=extra)
     module, spec = load_exported_policy(policy_path, env.policy_spec())
     module = module.to(env.device)

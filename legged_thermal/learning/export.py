@@ -94,6 +94,35 @@ def export_policy(actor_model: MLPModel, spec: dict[str, Any], out_dir: str | os
     return policy_path
 
 
+def read_policy_spec(path: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
+    """The ``policy.pt`` path and the spec of its ``policy.json``, without loading the module.
+
+    Args:
+        path: ``policy.pt`` or the directory that holds it.
+
+    Raises:
+        FileNotFoundError: ``policy.pt`` or the ``policy.json`` beside it is missing.
+        SpecMismatchError: ``policy.json`` has another format version.
+    """
+    path = Path(path)
+    policy_path = path / "policy.pt" if path.is_dir() else path
+    spec_path = policy_path.with_name("policy.json")
+    if not policy_path.is_file():
+        raise FileNotFoundError(f"Exported policy {policy_path} does not exist.")
+    if not spec_path.is_file():
+        raise FileNotFoundError(
+            f"{spec_path} is missing: {policy_path} has no policy.json beside it (observation order, "
+            "scales, history length); re-export it with legged_thermal.learning.export."
+        )
+    spec = json.loads(spec_path.read_text())
+    if spec.get("format_version") != POLICY_FORMAT_VERSION:
+        raise SpecMismatchError(
+            f"{spec_path} has format_version {spec.get('format_version')!r}; "
+            f"this code reads {POLICY_FORMAT_VERSION}."
+        )
+    return policy_path, spec
+
+
 def load_exported_policy(
     path: str | os.PathLike, expected_spec: dict[str, Any] | None = None
 ) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
@@ -111,22 +140,8 @@ def load_exported_policy(
         FileNotFoundError: ``policy.pt`` or the ``policy.json`` beside it is missing.
         SpecMismatchError: The spec differs; the message names each differing key with both values.
     """
-    path = Path(path)
-    policy_path = path / "policy.pt" if path.is_dir() else path
+    policy_path, spec = read_policy_spec(path)
     spec_path = policy_path.with_name("policy.json")
-    if not policy_path.is_file():
-        raise FileNotFoundError(f"Exported policy {policy_path} does not exist.")
-    if not spec_path.is_file():
-        raise FileNotFoundError(
-            f"{spec_path} is missing: an exported policy needs its policy.json beside {policy_path.name} "
-            "(observation order, scales, history length); re-export it with legged_thermal.learning.export."
-        )
-    spec = json.loads(spec_path.read_text())
-    if spec.get("format_version") != POLICY_FORMAT_VERSION:
-        raise SpecMismatchError(
-            f"{spec_path} has format_version {spec.get('format_version')!r}; "
-            f"this code reads {POLICY_FORMAT_VERSION}."
-        )
     if expected_spec is not None:
         differences = spec_differences(spec, expected_spec)
         if differences:
