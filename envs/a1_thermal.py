@@ -298,35 +298,39 @@ class A1ThermalEnv(VecEnv):
 
     # ----------------------------------------------------------------------------------------- observations
 
+    def _per_entry(self, values: dict[str, float | list[float]]) -> torch.Tensor:
+        """A (57,) tensor of o_t from per-block values (one number or one per entry; 0 for absent blocks)."""
+        blocks = []
+        for block, size in frame_layout(self.sim.joint_names):
+            value = values.get(block, 0.0)
+            blocks.append(torch.tensor(value) if isinstance(value, list) else torch.full((size,), value))
+        return torch.cat(blocks).float().to(self.device)
+
     def _frame_scales(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-entry (offset, scale) of o_t: obs = (x - offset) * scale."""
         o = self.cfg.env.observations
-        scale = torch.cat(
-            [
-                torch.tensor([o.lin_vel_scale, o.lin_vel_scale, o.ang_vel_scale]),
-                torch.full((3,), o.ang_vel_scale),
-                torch.ones(3),
-                torch.full((12,), o.joint_pos_scale),
-                torch.full((12,), o.joint_vel_scale),
-                torch.full((12,), o.temperature_scale),
-                torch.ones(12),
-            ]
-        )
-        offset = torch.zeros(FRAME_DIM)
-        offset[9:21] = self.default_joint_pos.cpu()
-        offset[33:45] = o.temperature_offset
-        return offset.to(self.device), scale.to(self.device)
+        offset = {"joint_pos": self.default_joint_pos.tolist(), "motor_temperature": o.temperature_offset}
+        scale = {
+            "command": [o.lin_vel_scale, o.lin_vel_scale, o.ang_vel_scale],
+            "base_ang_vel": o.ang_vel_scale,
+            "projected_gravity": 1.0,
+            "joint_pos": o.joint_pos_scale,
+            "joint_vel": o.joint_vel_scale,
+            "motor_temperature": o.temperature_scale,
+            "last_action": 1.0,
+        }
+        return self._per_entry(offset), self._per_entry(scale)
 
     def _frame_noise(self) -> torch.Tensor:
         """Uniform noise amplitude per entry of o_t, in physical units."""
         o = self.cfg.env.observations
-        noise = torch.zeros(FRAME_DIM)
-        if o.noise:
-            noise[3:6] = o.ang_vel_noise
-            noise[6:9] = o.gravity_noise
-            noise[9:21] = o.joint_pos_noise
-            noise[21:33] = o.joint_vel_noise
-        return noise.to(self.device)
+        noise = {
+            "base_ang_vel": o.ang_vel_noise,
+            "projected_gravity": o.gravity_noise,
+            "joint_pos": o.joint_pos_noise,
+            "joint_vel": o.joint_vel_noise,
+        }
+        return self._per_entry(noise if o.noise else {})
 
     def _frame(self) -> torch.Tensor:
         """o_t (N, 57) from the current state, scaled, with sensor noise."""
