@@ -19,6 +19,7 @@ from legged_thermal.learning.checkpoint import (
 )
 from legged_thermal.learning.export import export_policy, load_exported_policy
 from legged_thermal.learning.hio import HIOEncoder, sinkhorn_knopp
+from legged_thermal.learning.models import HIO_CODE_KEY
 from legged_thermal.learning.ppo import HIO_TARGET_KEY, HIOPPO
 from legged_thermal.learning.runner import (
     HIOConfig,
@@ -326,6 +327,39 @@ def test_returns_and_advantages_match_hand_computed_gae() -> None:
     normalised = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     torch.testing.assert_close(alg.storage.advantages.squeeze(-1), normalised)
     torch.testing.assert_close(alg.storage.observations[HIO_TARGET_KEY], torch.stack(targets))
+
+
+def test_ppo_update_sees_the_encoder_output_that_sampled_the_actions() -> None:
+    """The encoder trains between mini-batches; PPO's ratio and KL still start from the sampling policy."""
+    env = FakeEnv()
+    alg = make_runner(env, small_cfg(), None).alg
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(8):
+            actions = alg.act(obs)
+            obs, rewards, dones, extras = env.step(actions)
+            alg.process_env_step(obs, rewards, dones, extras)
+        alg.compute_returns(obs)
+    encoder_before = [p.detach().clone() for p in alg.encoder.parameters()]
+    kls, recomputed_kls = [], []
+    for batch in alg.storage.mini_batch_generator(2, 3):  # each batch first takes an encoder step
+        with torch.no_grad():
+            alg.actor(batch.observations, stochastic_output=True)
+            kls.append(
+                alg.actor.get_kl_divergence(
+                    batch.old_distribution_params, alg.actor.output_distribution_params
+                )
+            )
+            fresh = batch.observations.exclude(HIO_CODE_KEY)
+            alg.actor(fresh, stochastic_output=True)
+            recomputed_kls.append(
+                alg.actor.get_kl_divergence(
+                    batch.old_distribution_params, alg.actor.output_distribution_params
+                )
+            )
+    assert any(not torch.equal(a, b) for a, b in zip(encoder_before, alg.encoder.parameters(), strict=True))
+    assert max(kl.abs().max().item() for kl in kls) < 1e-6
+    assert recomputed_kls[-1].mean().item() > 1e-6  # re-encoding would have shifted the distribution
 
 
 def _distributed_worker(rank: int, world_size: int, port: int, out_dir: str) -> None:

@@ -7,6 +7,12 @@ log-probabilities, entropy, KL, normalisation, state dicts, ``as_jit``/``as_onnx
 
     history (B, H*F) -> [normaliser] -> encoder -> (v_hat (B, 3), latent (B, 16)), both detached
     MLP input = [current frame (first F entries of the normalised history), v_hat, latent]   (B, F + 19)
+
+During PPO's update the mini-batches carry the encoder output recorded when the actions were sampled
+(group :data:`HIO_CODE_KEY`), and the actor reads that instead of re-running the encoder: the encoder is
+trained between mini-batches, and re-encoding would move the action distribution away from the one that
+sampled the actions (measured on a trained checkpoint: KL 0.03-0.1 after four encoder steps with no policy
+step, 3-10x the adaptive schedule's target, so the learning rate collapsed).
 """
 
 from __future__ import annotations
@@ -21,6 +27,9 @@ from tensordict import TensorDict
 from torch import nn
 
 from legged_thermal.learning.hio import HIOEncoder
+
+HIO_CODE_KEY = "hio_code"
+"""Observation group with the encoder output [v_hat, latent] (B, 3 + latent_dim) recorded at sampling time."""
 
 
 class HIOActor(MLPModel):
@@ -105,6 +114,8 @@ class HIOActor(MLPModel):
             raise ValueError("HIOActor needs a distribution_cfg (PPO samples actions from it).")
         self.history_length = history_length
         self.velocity_obs_scale = velocity_obs_scale
+        self.last_code: torch.Tensor | None = None
+        """Encoder output [v_hat, latent] of the last forward pass (recorded with each transition)."""
         self.encoder = HIOEncoder(
             frame_dim,
             history_length,
@@ -131,9 +142,13 @@ class HIOActor(MLPModel):
         """MLP input [current frame, velocity estimate, latent], shape (B, frame_dim + velocity_dim +
         latent_dim)."""
         history = self.encoder_input(obs)
-        with torch.no_grad():  # PPO must not train the encoder
-            velocity, latent = self.encoder(history)
-        return torch.cat([history[:, : self.frame_dim], velocity, latent], dim=-1)
+        if HIO_CODE_KEY in obs.keys():  # noqa: SIM118 (TensorDict has no plain `in`)
+            code = obs[HIO_CODE_KEY]
+        else:
+            with torch.no_grad():  # PPO must not train the encoder
+                code = torch.cat(self.encoder(history), dim=-1)
+        self.last_code = code
+        return torch.cat([history[:, : self.frame_dim], code], dim=-1)
 
     def estimate_velocity(self, obs: TensorDict) -> torch.Tensor:
         """The encoder's base-velocity estimate [m/s], shape (B, 3)."""
@@ -154,9 +169,14 @@ class HIOActor(MLPModel):
         """Same module as :meth:`as_jit`; it carries the ONNX dummy input and tensor names too."""
         return HIOPolicyExport(self)
 
+    @property
+    def code_dim(self) -> int:
+        """Size of the encoder output [v_hat, latent]."""
+        return self.velocity_dim + self.latent_dim
+
     def _get_latent_dim(self) -> int:
         """Input size of the policy MLP head."""
-        return self.frame_dim + self.velocity_dim + self.latent_dim
+        return self.frame_dim + self.code_dim
 
 
 class HIOPolicyExport(nn.Module):

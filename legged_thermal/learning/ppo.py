@@ -3,9 +3,9 @@
 Use it as ``algorithm: {"class_name": "legged_thermal.learning.ppo:HIOPPO", ...}`` with an
 :class:`~legged_thermal.learning.models.HIOActor`. Per environment step it stores the HIO targets (next frame
 and true next velocity, taken from ``extras["critic_pre_reset"]`` so that terminated envs use their pre-reset
-observation) as an extra observation group of the rollout storage; per PPO mini-batch it first takes one
-encoder
-step on that mini-batch (as HIMLoco does) and then lets rsl-rl's PPO step run unchanged.
+observation) and the encoder output that the actor read (:data:`~legged_thermal.learning.models.HIO_CODE_KEY`)
+as extra observation groups of the rollout storage; per PPO mini-batch it first takes one encoder step on that
+mini-batch (as HIMLoco does) and then lets rsl-rl's PPO step run unchanged, on the recorded encoder output.
 
 Multi-GPU (``WORLD_SIZE > 1``): the encoder's gradients are averaged across ranks with rsl-rl's own
 ``reduce_gradients_in_buckets`` before clipping, and its weights are part of the actor's state dict, which
@@ -28,7 +28,7 @@ from rsl_rl.utils import reduce_gradients_in_buckets, resolve_optimizer
 from tensordict import TensorDict
 from torch import nn
 
-from legged_thermal.learning.models import HIOActor
+from legged_thermal.learning.models import HIO_CODE_KEY, HIOActor
 
 HIO_TARGET_KEY = "hio_target"
 """Rollout-storage group with the HIO targets [next frame (F), next true velocity (3)], shape (N, F + 3)."""
@@ -38,17 +38,18 @@ CRITIC_PRE_RESET_KEY = "critic_pre_reset"
 
 
 class HIORolloutStorage(RolloutStorage):
-    """rsl-rl's storage with one more observation group (the HIO targets) and a per-mini-batch hook."""
+    """rsl-rl's storage with more observation groups (HIO targets and codes) and a per-mini-batch hook."""
 
-    def __init__(self, like: RolloutStorage, target_dim: int) -> None:
-        """Allocate a storage of the same shape as ``like`` plus the ``hio_target`` group.
+    def __init__(self, like: RolloutStorage, extra_groups: dict[str, int]) -> None:
+        """Allocate a storage of the same shape as ``like`` plus ``extra_groups``.
 
         Args:
             like: The storage rsl-rl built (only its sizes are used).
-            target_dim: Size of the HIO target (frame_dim + 3).
+            extra_groups: Size of each added observation group by name.
         """
         template = like.observations[0].clone()
-        template[HIO_TARGET_KEY] = torch.zeros(like.num_envs, target_dim, device=like.device)
+        for name, dim in extra_groups.items():
+            template[name] = torch.zeros(like.num_envs, dim, device=like.device)
         super().__init__(
             like.training_type,
             like.num_envs,
@@ -106,7 +107,9 @@ class HIOPPO(PPO):
             )
         if actor.is_recurrent or critic.is_recurrent:
             raise ValueError("HIOPPO supports feed-forward actor and critic models only.")
-        storage = HIORolloutStorage(storage, target_dim=actor.frame_dim + actor.velocity_dim)
+        storage = HIORolloutStorage(
+            storage, {HIO_TARGET_KEY: actor.frame_dim + actor.velocity_dim, HIO_CODE_KEY: actor.code_dim}
+        )
         super().__init__(actor, critic, storage, optimizer=optimizer, learning_rate=learning_rate, **kwargs)
         # rsl-rl's optimiser holds every actor parameter; PPO must not train the encoder
         self.optimizer = resolve_optimizer(optimizer)(
@@ -124,7 +127,7 @@ class HIOPPO(PPO):
     def process_env_step(
         self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict[str, torch.Tensor]
     ) -> None:
-        """Attach this step's HIO targets to the transition, then record it as rsl-rl does."""
+        """Attach this step's HIO targets and the encoder output ``act`` used, then record as rsl-rl does."""
         if CRITIC_PRE_RESET_KEY not in extras:
             raise KeyError(
                 f"HIOPPO needs extras['{CRITIC_PRE_RESET_KEY}'] (N, critic_dim) from env.step(): the critic "
@@ -136,6 +139,7 @@ class HIOPPO(PPO):
         # Shallow copy: the env's own TensorDict must not gain the key
         observations = self.transition.observations.copy()  # type: ignore[union-attr]
         observations[HIO_TARGET_KEY] = target
+        observations[HIO_CODE_KEY] = self._raw_actor.last_code
         self.transition.observations = observations
         super().process_env_step(obs, rewards, dones, extras)
 

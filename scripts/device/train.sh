@@ -1,14 +1,11 @@
-# Train TASK with the fast preset for at most MINUTES of wall time (resumes the run if it exists), then
-# copy the export, the last checkpoint and the logs to $OUT.
-#   bash scripts/device/train.sh TASK MINUTES [--set KEY=VALUE ...]
+# Train TASK into $RUNS/TASK/RUN with the fast preset for at most MINUTES of wall time, resuming the run
+# if it has a checkpoint; the console goes to $RUNS/TASK/RUN.log (last lines printed).
+#   bash scripts/device/train.sh TASK RUN MINUTES [train.py arguments ...]
 source scripts/device/setup.sh
-task=$1; minutes=$2; shift 2
-run="$RUNS/$task/fast"
-resume=""; ls "$run"/model_*.pt >/dev/null 2>&1 && resume="--resume"
-python train.py --task "$task" --preset fast --run-name fast --log-root "$RUNS" $resume \
-  --set "train.runner.max_minutes=$minutes" "$@" 2>&1 | quiet | tail -n 60
-mkdir -p "$OUT/$task"
-cp "$run"/exported/policy.* "$run"/config.toml "$run"/run_info.json "$OUT/$task/" 2>/dev/null
-cp "$(ls -v "$run"/model_*.pt | tail -1)" "$OUT/$task/"
-cp "$run"/train*.mcap "$OUT/$task/" 2>/dev/null
-ls -la "$OUT/$task"
+task=$1; run=$2; minutes=$3; shift 3
+dir="$RUNS/$task/$run"
+resume=""; ls "$dir"/model_*.pt >/dev/null 2>&1 && resume="--resume"
+mkdir -p "$RUNS/$task"
+python train.py --task "$task" --preset fast --run-name "$run" --log-root "$RUNS" $resume \
+  --max-iterations 5000 --set "train.runner.max_minutes=$minutes" "$@" 2>&1 | quiet >> "$RUNS/$task/$run.log"
+tail -n 4 "$RUNS/$task/$run.log"
