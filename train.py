@@ -30,6 +30,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--run-name", help="run folder name under logs/<task>/ (default: date and time)")
     parser.add_argument("--resume", action="store_true", help="continue the latest checkpoint of --run-name")
     parser.add_argument("--checkpoint", help="resume from or start with this checkpoint file")
+    parser.add_argument(
+        "--init-from",
+        metavar="CHECKPOINT",
+        help="start a new run from the networks of this checkpoint, which may be of another task with the "
+        "same observations (e.g. a1_thermal from an a1_baseline policy); iterations and optimisers start "
+        "fresh, the randomisation curriculum goes on from the checkpoint's iteration",
+    )
     parser.add_argument("--preset", choices=preset_names(), help="training preset layered over the task")
     parser.add_argument("--config", action="append", default=[], help="extra TOML file layered over the task")
     parser.add_argument(

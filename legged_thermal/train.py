@@ -135,9 +135,19 @@ def main(args: argparse.Namespace) -> int:
             print(f"train.py: error: --resume: no checkpoint model_*.pt in {run_dir}")
             return 2
     first_iteration = 0
+    init_from = Path(args.init_from) if args.init_from else None
+    if init_from is not None and resume_from is not None:
+        print(
+            "train.py: error: --init-from starts a new run; it cannot be combined with --resume/--checkpoint"
+        )
+        return 2
     if resume_from is not None:  # loaded now for a clear error on a missing or corrupt file, before the env
-        first_iteration = int(load_checkpoint(resume_from)["iter"]) + 1
+        first_iteration = int(load_checkpoint(resume_from, map_location="cpu")["iter"]) + 1
         print(f"resuming from {resume_from}")
+    curriculum_iteration = first_iteration
+    if init_from is not None:  # the policy has seen the curriculum up to the checkpoint's iteration
+        curriculum_iteration = int(load_checkpoint(init_from, map_location="cpu")["iter"]) + 1
+        print(f"starting from the networks of {init_from}")
     info = run_info(
         device,
         cfg.seed,
@@ -145,13 +155,21 @@ def main(args: argparse.Namespace) -> int:
         num_envs=cfg.env.num_envs,
         world_size=world_size(),
         resumed_from=str(resume_from),
+        init_from=str(init_from),
     )
     env = A1ThermalEnv(cfg, device=device, backend=args.backend)
-    env.common_step_counter = first_iteration * cfg.train.runner.num_steps_per_env  # the curriculum goes on
+    env.common_step_counter = curriculum_iteration * cfg.train.runner.num_steps_per_env  # curriculum goes on
     where = f"{info['device_name']} (rank {rank()} of {world_size()})"
     print(f"task {args.task}: {env.num_envs} envs on {where}, run folder {run_dir}")
     if rank() != 0:  # only rank 0 writes the run folder; rsl-rl logs and checkpoints on rank 0 only
-        train(env, cfg.train, run_dir, resume_from=resume_from, export_spec=env.policy_spec())
+        train(
+            env,
+            cfg.train,
+            run_dir,
+            resume_from=resume_from,
+            init_from=init_from,
+            export_spec=env.policy_spec(),
+        )
         return 0
     # A resumed command keeps the earlier commands' records and adds its own beside them.
     suffix = "" if resume_from is None else f"_{datetime.datetime.now():%Y-%m-%d_%H-%M-%S}"
@@ -164,6 +182,7 @@ def main(args: argparse.Namespace) -> int:
             cfg.train,
             run_dir,
             resume_from=resume_from,
+            init_from=init_from,
             export_spec=env.policy_spec(),
             on_iteration=lambda it, scalars: log.log_scalars("/train/scalars", float(it), scalars),
         )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +79,13 @@ def test_write_calibration_is_read_back(tmp_path: Path) -> None:
     write_calibration(path, 0.5321, "a test procedure")
     params = load_thermal_params(path)
     assert params.joule_coeff == pytest.approx(0.5321)
-    text = path.read_text()
-    assert 'status = "calibrated"' in text and "a test procedure" in text
-    assert "joule_coeff = 0.4 " in text  # the estimate in [heat] stays
+    written = tomllib.loads(path.read_text())
+    original = tomllib.loads(default_params_path().read_text())
+    assert written["calibration"]["status"] == "calibrated"
+    assert written["calibration"]["procedure"] == "a test procedure"
+    assert written["calibration"]["joule_coeff"] == pytest.approx(0.5321)
+    # Only the [calibration] section changes, although the file's header comment names it too
+    assert "[calibration]" in path.read_text().split("\n[meta]")[0]
+    assert {k: v for k, v in written.items() if k != "calibration"} == {
+        k: v for k, v in original.items() if k != "calibration"
+    }

@@ -107,7 +107,10 @@ def write_calibration(toml_path: Path, joule_coeff: float, procedure: str) -> No
             f"joule_coeff = {joule_coeff:.4f}   # [W/(N m)^2] calibrated Joule coefficient"
         ),
     }
-    section_start = text.index("[calibration]")
+    header = re.search(r"^\[calibration\][ \t]*$", text, flags=re.MULTILINE)
+    if header is None:
+        raise ValueError(f"{toml_path}: no [calibration] section")
+    section_start = header.start()
     head, calibration = text[:section_start], text[section_start:]
     for pattern, new in replacements.items():
         calibration, count = re.subn(pattern, new, calibration, count=1, flags=re.MULTILINE)

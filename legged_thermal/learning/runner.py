@@ -252,6 +252,10 @@ def make_train_cfg(cfg: TrainConfig) -> dict[str, Any]:
     }
 
 
+INIT_FROM_LOAD_CFG = {"actor": True, "critic": True, "optimizer": False, "iteration": False}
+"""What ``train(init_from=...)`` takes from a checkpoint: the networks only."""
+
+
 class TimeBudgetReached(Exception):
     """Raised by the logger after the iteration that used up ``RunnerConfig.max_minutes``."""
 
@@ -426,6 +430,8 @@ class HIORunner(OnPolicyRunner):
         load_cfg: dict | None = None,
         strict: bool = True,
         map_location: str | None = None,
+        *,
+        ignore_spec_keys: tuple[str, ...] = (),
     ) -> dict | None:
         """Load a checkpoint (checked against this model and spec) and continue after its iteration.
 
@@ -435,13 +441,16 @@ class HIORunner(OnPolicyRunner):
                 = all.
             strict: Strict state-dict loading.
             map_location: Device of the loaded tensors; defaults to the runner's device.
+            ignore_spec_keys: Policy-spec entries that may differ (``("task",)`` to start one task from
+                another's policy).
 
         Returns:
             The ``infos`` stored with the checkpoint.
         """
-        data = load_checkpoint(
-            path, expected=self.checkpoint_metadata, map_location=map_location or self.device
-        )
+        expected = dict(self.checkpoint_metadata)
+        if "spec" in expected:
+            expected["spec"] = {k: v for k, v in expected["spec"].items() if k not in ignore_spec_keys}
+        data = load_checkpoint(path, expected=expected, map_location=map_location or self.device)
         if self.alg.load(data, load_cfg, strict):
             self.current_learning_iteration = int(data["iter"]) + 1
         return data["infos"]
@@ -506,6 +515,7 @@ def train(
     log_dir: str | os.PathLike,
     *,
     resume_from: str | os.PathLike | None = None,
+    init_from: str | os.PathLike | None = None,
     export_spec: dict[str, Any],
     on_iteration: IterationCallback | None = None,
     device: str | None = None,
@@ -519,6 +529,9 @@ def train(
         resume_from: Checkpoint to continue from (weights, optimiser states, learning rate, encoder,
             iteration);
             e.g. ``latest_checkpoint(old_run_dir)``.
+        init_from: Checkpoint whose actor (with the encoder) and critic weights start a new run, possibly of
+            another task with the same observations (e.g. ``a1_thermal`` from an ``a1_baseline`` policy);
+            iteration count and optimisers start fresh. Not together with ``resume_from``.
         export_spec: The env's ``policy_spec()``: stored in checkpoints and written to
             ``exported/policy.json``.
         on_iteration: ``on_iteration(iteration, scalars)`` after every iteration.
@@ -530,8 +543,12 @@ def train(
     if is_main:
         text = json.dumps(dataclasses.asdict(cfg), indent=2, sort_keys=True) + "\n"
         atomic_write(log_dir / "train_config.json", lambda f: f.write(text.encode()))
+    if resume_from is not None and init_from is not None:
+        raise ValueError("train(): give resume_from or init_from, not both.")
     if resume_from is not None:
         runner.load(resume_from)
+    if init_from is not None:
+        runner.load(init_from, load_cfg=INIT_FROM_LOAD_CFG, ignore_spec_keys=("task",))
     first = runner.current_learning_iteration
     runner.learn(
         cfg.runner.max_iterations - first,
