@@ -19,7 +19,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--policy", help="exported policy.pt (reads the policy.json beside it)")
+    source.add_argument(
+        "--policy",
+        help="exported policy.pt (reads the policy.json beside it), or a shipped policy's name "
+        "(a1_baseline, a1_thermal); default: a1_thermal when shipped, else a1_baseline",
+    )
     source.add_argument("--checkpoint", help="training checkpoint model_*.pt (needs --task)")
     parser.add_argument("--task", help=f"task of --checkpoint: {', '.join(TASKS.names())}")
     parser.add_argument(

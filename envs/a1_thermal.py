@@ -88,7 +88,9 @@ class A1ThermalEnv(VecEnv):
         self.thermal = ThermalNetwork(params, self.num_envs, self.device, dt=self.dt)
         self.gamma_T = float(self.thermal.gamma_T)
 
-        self.reward_manager = RewardManager(cfg.rewards, self.num_envs, self.dt, self.device)
+        self.reward_manager = RewardManager(
+            cfg.rewards, self.num_envs, self.dt, self.device, only_positive=cfg.env.only_positive_rewards
+        )
         self.randomisation = RandomisationManager(cfg.randomisation, self.device, cfg.seed, self.dt)
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(cfg.seed)

@@ -108,6 +108,9 @@ class EnvConfig:
     """Joint target = default pose + action_scale * action [rad]."""
     action_clip: float = 100.0
     """Actions are clipped to +-this before scaling [-]."""
+    only_positive_rewards: bool = False
+    """Clip each step's total reward at zero before the termination penalty is added (legged_gym's
+    ``only_positive_rewards``), so that ending an episode early never pays."""
     randomisation_ramp_steps: int = 0
     """Randomisation curriculum: the ranges grow linearly from each term's nominal value to the full range
     over this many control steps of every env (iterations x steps per env); 0 = full ranges at once."""

@@ -7,7 +7,7 @@ import datetime
 import json
 from pathlib import Path
 
-from legged_thermal.eval.endurance import DEFAULT_POLICY, Scenario
+from legged_thermal.eval.endurance import Scenario, policy_path
 
 
 def main(args: argparse.Namespace) -> int:
@@ -38,10 +38,10 @@ def main(args: argparse.Namespace) -> int:
             source, args.task, scenario, device, backend=args.backend
         )
     else:
-        source = Path(args.policy) if args.policy else DEFAULT_POLICY
+        source = policy_path(args.policy)
         if not args.policy and not source.is_file():
             print(
-                f"play.py: no shipped policy yet ({source} is missing). Train one with\n"
+                f"play.py: no shipped policy ({source} is missing). Train one with\n"
                 "  python train.py --task a1_thermal\n"
                 "then play it with\n"
                 "  python play.py --policy logs/a1_thermal/<run>/exported/policy.pt"

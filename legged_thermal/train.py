@@ -127,6 +127,12 @@ def main(args: argparse.Namespace) -> int:
 
     if args.export_only:
         return export_only(args, cfg, device)
+    init_from = Path(args.init_from) if args.init_from else None
+    if init_from is not None and (args.resume or args.checkpoint):
+        print(
+            "train.py: error: --init-from starts a new run; it cannot be combined with --resume/--checkpoint"
+        )
+        return 2
     run_dir = run_dir_for(args)
     resume_from = Path(args.checkpoint) if args.checkpoint else None
     if args.resume and resume_from is None:
@@ -135,12 +141,6 @@ def main(args: argparse.Namespace) -> int:
             print(f"train.py: error: --resume: no checkpoint model_*.pt in {run_dir}")
             return 2
     first_iteration = 0
-    init_from = Path(args.init_from) if args.init_from else None
-    if init_from is not None and resume_from is not None:
-        print(
-            "train.py: error: --init-from starts a new run; it cannot be combined with --resume/--checkpoint"
-        )
-        return 2
     if resume_from is not None:  # loaded now for a clear error on a missing or corrupt file, before the env
         first_iteration = int(load_checkpoint(resume_from, map_location="cpu")["iter"]) + 1
         print(f"resuming from {resume_from}")

@@ -74,6 +74,8 @@ class RewardTerm:
     """Base of the registered reward terms."""
 
     Params: ClassVar[type[RewardParams]] = RewardParams
+    after_clip: ClassVar[bool] = False
+    """Added after the total is clipped at zero (``only_positive``), as legged_gym adds its termination."""
 
     def __init__(self, params: RewardParams) -> None:
         self.params = params

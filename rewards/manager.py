@@ -20,10 +20,21 @@ class RewardManager:
         num_envs: number of envs.
         dt: control period [s]; every term is scaled by weight * dt.
         device: torch device of the buffers.
+        only_positive: clip the step's total at zero before the ``after_clip`` terms (the termination
+            penalty) are added, as legged_gym's ``only_positive_rewards`` does: a robot then never gains by
+            ending its episode early to escape penalties.
     """
 
-    def __init__(self, table: Mapping[str, RewardParams], num_envs: int, dt: float, device: torch.device):
+    def __init__(
+        self,
+        table: Mapping[str, RewardParams],
+        num_envs: int,
+        dt: float,
+        device: torch.device,
+        only_positive: bool = False,
+    ):
         self.dt = dt
+        self.only_positive = only_positive
         self.terms: dict[str, RewardTerm] = {
             name: REWARD_TERMS.get(name)(params) for name, params in table.items() if params.weight != 0.0
         }
@@ -31,6 +42,7 @@ class RewardManager:
         self._scale = torch.tensor(
             [[term.params.weight * dt] for term in self.terms.values()], device=device
         ).reshape(len(self.names), 1)
+        self._after_clip = torch.tensor([term.after_clip for term in self.terms.values()], device=device)
         self._values = torch.zeros(len(self.names), num_envs, device=device)
         self._sums = torch.zeros(len(self.names), num_envs, device=device)
 
@@ -50,7 +62,11 @@ class RewardManager:
             self._values[i] = term(data)
         self._values *= self._scale
         self._sums += self._values
-        return self._values.sum(dim=0)
+        if not self.only_positive:
+            return self._values.sum(dim=0)
+        late = self._after_clip[:, None]
+        total = torch.where(late, 0.0, self._values).sum(dim=0).clamp(min=0.0)
+        return total + torch.where(late, self._values, 0.0).sum(dim=0)
 
     def step_means(self) -> dict[str, torch.Tensor]:
         """Mean over envs of each weighted term this step, as ``reward/<name>``."""

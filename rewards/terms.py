@@ -80,6 +80,8 @@ class JointAccL2(RewardTerm):
 class Termination(RewardTerm):
     """1 on the step an episode ends by a failure, not by a time-out."""
 
+    after_clip = True
+
     def __call__(self, data: StepData) -> torch.Tensor:
         return data.terminated.float()
 

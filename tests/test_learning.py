@@ -173,6 +173,52 @@ def test_resume_restores_state_and_continues_at_next_iteration(tmp_path: Path) -
     assert load_checkpoint(result.checkpoint)["iter"] == 3
 
 
+def test_init_from_takes_the_networks_of_another_task(tmp_path: Path) -> None:
+    env = FakeEnv()
+    baseline_spec = env.policy_spec() | {"task": "baseline"}
+    thermal_spec = env.policy_spec() | {"task": "thermal"}
+    first = train(env, small_cfg(max_iterations=2), tmp_path / "a", export_spec=baseline_spec)
+    stored = load_checkpoint(first.checkpoint)
+
+    with pytest.raises(SpecMismatchError, match=r"spec\.task"):  # a resume must be of the same task
+        make_runner(env, small_cfg(), None, policy_spec=thermal_spec).load(first.checkpoint)
+    calls: list[int] = []
+    result = train(
+        env,
+        small_cfg(max_iterations=0),
+        tmp_path / "b",
+        init_from=first.checkpoint,
+        export_spec=thermal_spec,
+        on_iteration=lambda i, s: calls.append(i),
+    )
+    assert calls == [] and result.next_iteration == 0  # iterations start fresh
+    _assert_equal(result.runner.alg.actor.state_dict(), stored["actor_state_dict"])
+    _assert_equal(result.runner.alg.critic.state_dict(), stored["critic_state_dict"])
+    assert not result.runner.alg.optimizer.state  # a fresh Adam, not the baseline's moments
+
+    other_obs = env.policy_spec() | {
+        "task": "thermal",
+        "obs_names": ["x", *env.policy_spec()["obs_names"][1:]],
+    }
+    with pytest.raises(SpecMismatchError, match=r"spec\.obs_names"):  # only the task may differ
+        train(
+            env,
+            small_cfg(max_iterations=0),
+            tmp_path / "c",
+            init_from=first.checkpoint,
+            export_spec=other_obs,
+        )
+    with pytest.raises(ValueError, match="not both"):
+        train(
+            env,
+            small_cfg(),
+            tmp_path / "d",
+            resume_from=first.checkpoint,
+            init_from=first.checkpoint,
+            export_spec=baseline_spec,
+        )
+
+
 def test_exported_policy_matches_actor(tmp_path: Path) -> None:
     env = FakeEnv()
     cfg = small_cfg()

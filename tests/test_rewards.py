@@ -146,6 +146,36 @@ def test_manager_scales_skips_zero_weights_and_sums_episodes() -> None:
     assert "termination" in manager.table()
 
 
+def test_only_positive_clips_the_total_before_the_termination_penalty() -> None:
+    table = {
+        "termination": REWARD_TERMS.get("termination").Params(weight=-200.0),
+        "track_lin_vel_xy_exp": REWARD_TERMS.get("track_lin_vel_xy_exp").Params(weight=1.0, sigma=0.25),
+        "base_height_l2": REWARD_TERMS.get("base_height_l2").Params(weight=-100.0, target=0.3),
+    }
+    # env 0: perfect tracking (exp(0) = 1), 0.1 m too low, failed; env 1: the same, 0.05 m low, alive
+    data = make_data(
+        terminated=torch.tensor([True, False]),
+        base_height=torch.tensor([0.2, 0.25]),
+        command=torch.zeros(2, 3),
+        base_lin_vel_b=torch.zeros(2, 3),
+    )
+    dt = 0.02
+    plain = RewardManager(table, num_envs=2, dt=dt, device=torch.device("cpu")).compute(data)
+    clipped = RewardManager(table, num_envs=2, dt=dt, device=torch.device("cpu"), only_positive=True)
+    total = clipped.compute(data)
+    # tracking 1 * dt, height -100 * 0.01 * dt and -100 * 0.0025 * dt, termination -200 * dt
+    assert plain.tolist() == pytest.approx([(1.0 - 1.0 - 200.0) * dt, (1.0 - 0.25) * dt])
+    assert total.tolist() == pytest.approx([max(1.0 - 1.0, 0.0) * dt - 200.0 * dt, 0.75 * dt])
+    worse = make_data(
+        terminated=torch.tensor([False, True]),
+        base_height=torch.tensor([0.0, 0.0]),
+        command=torch.zeros(2, 3),
+        base_lin_vel_b=torch.zeros(2, 3),
+    )
+    assert clipped.compute(worse).tolist() == pytest.approx([0.0, -200.0 * dt])  # -8 dt clipped to 0
+    assert clipped.episode_sums["base_height_l2"].tolist() == pytest.approx([-10.0 * dt, -9.25 * dt])
+
+
 def test_feet_air_time_rewards_long_swings_only_when_commanded() -> None:
     swing = torch.tensor([[0.7, 0.0, 0.3, 0.0], [0.7, 0.0, 0.0, 0.0]])
     command = torch.tensor([[0.5, 0.0, 0.0], [0.05, 0.0, 0.0]])  # the second env is asked to stand

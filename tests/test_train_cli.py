@@ -79,6 +79,16 @@ def test_resume_continues_the_latest_checkpoint(tmp_path: Path) -> None:
     assert "it     2/3" in second.stdout  # the resumed command ran iteration 2 only
     assert len(list(run.glob("train*.mcap"))) == 2  # the first command's log is kept
 
+    # The thermal task starts from the baseline's networks (a new run of another task)
+    start = ["--init-from", str(run / "model_2.pt"), "--run-name", "t", "--log-root", str(tmp_path)]
+    both = train("--task", "a1_thermal", *start, "--resume")
+    assert both.returncode == 2 and "cannot be combined" in both.stdout
+    thermal = train("--task", "a1_thermal", "--max-iterations", "1", *start)
+    assert thermal.returncode == 0, thermal.stderr[-3000:]
+    assert "starting from the networks of" in thermal.stdout and "it     0/1" in thermal.stdout
+    spec = json.loads((tmp_path / "a1_thermal" / "t" / "exported" / "policy.json").read_text())
+    assert spec["task"] == "a1_thermal"
+
 
 def test_missing_checkpoint_is_a_clear_error(tmp_path: Path) -> None:
     result = train(

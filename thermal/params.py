@@ -13,11 +13,11 @@ import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from legged_thermal.registry import closest
+from legged_thermal.resources import resource_path
 
 EDGE_SEPARATOR = "--"
 """Separator of the two node names in an edge name, e.g. ``"FL_thigh -- FL_calf"``."""
@@ -299,14 +299,7 @@ _SECTIONS: dict[str, tuple[str, ...] | None] = {
 
 def default_params_path() -> Path:
     """Path of the packaged A1 parameter file (``legged_thermal.resources/robots/a1/thermal.toml``)."""
-    try:
-        path = resources.files("legged_thermal.resources").joinpath(*PACKAGED_PARAMS)
-        if path.is_file():
-            return Path(str(path))
-    except ModuleNotFoundError:
-        pass
-    # thermal/ and resources/ are siblings both in the source tree and once installed.
-    return Path(__file__).resolve().parents[1].joinpath("resources", *PACKAGED_PARAMS)
+    return resource_path(*PACKAGED_PARAMS)
 
 
 def load_thermal_params(path: str | Path | None = None) -> ThermalParams:

@@ -121,7 +121,11 @@ def write_calibration(toml_path: Path, joule_coeff: float, procedure: str) -> No
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", required=True, help="exported baseline policy.pt")
+    p.add_argument(
+        "--policy",
+        default="a1_baseline",
+        help="exported baseline policy.pt, or a shipped policy's name (default: a1_baseline)",
+    )
     p.add_argument("--target-minutes", type=float, default=7.0, help="median time to protection (default 7)")
     p.add_argument("--record-seconds", type=float, default=40.0, help="walking recorded (default 40 s)")
     p.add_argument("--minutes", type=float, default=30.0, help="longest replay (default 30)")
@@ -135,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     args = p.parse_args(argv)
 
-    from legged_thermal.eval.endurance import Scenario
+    from legged_thermal.eval.endurance import Scenario, policy_path
     from legged_thermal.eval.policy import load_policy_for_eval
     from legged_thermal.thermal.params import default_params_path
     from legged_thermal.train import default_device
@@ -149,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         init_temp=args.init_temp,
         num_envs=args.num_envs,
     )
-    env, policy, spec = load_policy_for_eval(Path(args.policy), scenario, device)
+    env, policy, spec = load_policy_for_eval(policy_path(args.policy), scenario, device)
     tau, speed = record_trace(env, policy, args.record_seconds, warmup_s=3.0)
     params = env.thermal.params
     minutes = minutes_to_protection_grid(

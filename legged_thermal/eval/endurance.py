@@ -22,7 +22,21 @@ from typing import Any
 
 WINDOW_STEPS = 50
 """Forward velocity is averaged over this many control steps (1 s, a few strides) for the tracking error."""
-DEFAULT_POLICY = Path(__file__).resolve().parent.parent.parent / "resources/policies/a1_thermal/policy.pt"
+POLICY_HELP = (
+    "exported policy.pt, or a shipped policy's name (a1_baseline, a1_thermal); default: a1_thermal when "
+    "shipped, else a1_baseline"
+)
+
+
+def policy_path(arg: str | None) -> Path:
+    """The ``policy.pt`` that a ``--policy`` argument names (see :data:`POLICY_HELP`)."""
+    from legged_thermal.resources import default_policy, shipped_policy
+
+    if arg is None:
+        return default_policy()
+    if "/" not in arg and not arg.endswith(".pt"):
+        return shipped_policy(arg)
+    return Path(arg)
 
 
 @dataclass(frozen=True)
@@ -238,7 +252,7 @@ def summarise(
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", default=str(DEFAULT_POLICY), help="exported policy.pt (default: shipped)")
+    p.add_argument("--policy", help=POLICY_HELP)
     p.add_argument("--minutes", type=float, default=30.0, help="simulated minutes (default 30)")
     p.add_argument("--payload", type=float, default=3.0, help="payload on the back [kg] (default 3)")
     p.add_argument("--vx", type=float, default=1.0, help="forward command [m/s] (default 1.0)")
@@ -281,12 +295,11 @@ def main(argv: list[str] | None = None) -> int:
         num_envs=args.num_envs,
         seed=args.seed,
     )
-    env, policy, spec = load_policy_for_eval(
-        Path(args.policy), scenario, device, extra=args.set, backend=backend
-    )
+    source = policy_path(args.policy)
+    env, policy, spec = load_policy_for_eval(source, scenario, device, extra=args.set, backend=backend)
     t_protect = scenario.t_protect if scenario.t_protect is not None else float(spec["t_max_C"])
     print(
-        f"endurance: {args.policy} on {device} ({backend}), {scenario.num_envs} envs, "
+        f"endurance: {source} on {device} ({backend}), {scenario.num_envs} envs, "
         f"{scenario.minutes:g} min, {scenario.payload:g} kg, v_x {args.vx:g} m/s, "
         f"protection at {t_protect:g} C"
     )
@@ -296,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
             env, policy, scenario, t_protect=t_protect, telemetry=telemetry, log_every=args.mcap_every
         )
     result["wall_s"] = round(time.perf_counter() - start, 1)
-    result["policy"] = str(args.policy)
+    result["policy"] = str(source)
     result["backend"] = backend
     result["scenario"] = {
         "payload_kg": scenario.payload,

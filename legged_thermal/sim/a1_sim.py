@@ -20,12 +20,12 @@ PyTorch on other streams must synchronise themselves.
 
 from __future__ import annotations
 
-import importlib.resources
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from legged_thermal.resources import resource_path
 from legged_thermal.sim.config import SimConfig
 from legged_thermal.sim.contacts import ContactFlags
 from legged_thermal.sim.terrain import HeightfieldTerrain, make_heightfield, spawn_grid
@@ -38,14 +38,8 @@ FOOT_OFFSET = (0.0, 0.0, -0.2)
 
 
 def a1_mjcf_path() -> Path:
-    """Path of the A1 MJCF (installed package resource, or the repository's ``resources/`` folder)."""
-    try:
-        path = Path(str(importlib.resources.files("legged_thermal.resources") / "robots/a1/a1.xml"))
-        if path.is_file():
-            return path
-    except ModuleNotFoundError:
-        pass
-    return Path(__file__).resolve().parents[2] / "resources" / "robots" / "a1" / "a1.xml"
+    """Path of the packaged A1 MJCF."""
+    return resource_path("robots", "a1", "a1.xml")
 
 
 def default_joint_pos() -> torch.Tensor:

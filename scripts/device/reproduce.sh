@@ -1,21 +1,14 @@
-# The reproduction (issues 6, 8, 11) in two device calls after staging the devpack (one H100):
-#   bash scripts/device/reproduce.sh explore MINUTES  # 4 recipes trained side by side, quick-evaluated;
-#                                                     # the best baseline calibrates the Joule coefficient
-#   bash scripts/device/reproduce.sh finish MINUTES   # the best thermal recipe trained on with that
-#                                                     # coefficient; a1_thermal_adaptive fine-tuned from it
-# State between calls lives in $RUNS (the tree is sent afresh with every call); each run comes back as
-# $OUT/<task>-<run>.tar.gz, the quick evaluations and choices as $OUT/<stage>.json.
+# The reproduction (issues 6, 8, 11) in two device calls after staging the devpack (one GPU):
+#   bash scripts/device/reproduce.sh baseline MINUTES  # train a1_baseline (fast preset), calibrate the
+#                                                      # Joule coefficient on it; about MINUTES + 3.5 min
+#   bash scripts/device/reproduce.sh thermal MINUTES   # a1_thermal and a1_thermal_adaptive side by side,
+#                                                      # started from the baseline's networks; + 3 min
+# thermal without a baseline stage before it starts from the shipped resources/policies/a1_baseline;
+# INIT=scratch trains both from random networks instead. State between calls lives in $RUNS (the tree
+# is sent afresh with every call); each run comes back as $OUT/<task>-<run>.tar.gz, the quick
+# evaluations (GPU, Newton) as $OUT/<stage>.json.
 source scripts/device/setup.sh
 stage=$1; minutes=$2
-
-# Recipes: the fast preset as it is, and with commands focused on forward walking.
-recipe() {
-  case $1 in
-    fast) ;;
-    fwd) echo "--set env.commands.lin_vel_x=[0.0,1.2] --set env.commands.lin_vel_y=[-0.3,0.3]" \
-              "--set env.commands.ang_vel_yaw=[-0.6,0.6]" ;;
-  esac
-}
 
 quick_eval() {  # TASK RUN TAG VX MINUTES [--set ...]: endurance JSON of the run's export in $RUNS/eval/
   mkdir -p "$RUNS/eval"
@@ -31,22 +24,7 @@ pack() {  # TASK RUN: the run folder with its last checkpoint only, and its cons
   gzip -f "$OUT/$1-$2.tar"
 }
 
-best() {  # TASK RUN...: the run with the smallest 1 m/s tracking error among those without falls
-  local task=$1; shift
-  python - "$RUNS/eval" "$task" "$@" <<'PY'
-import json, sys
-folder, task, runs = sys.argv[1], sys.argv[2], sys.argv[3:]
-def score(run):
-    try:
-        r = json.load(open(f"{folder}/{task}-{run}-walk.json"))
-    except (OSError, ValueError):
-        return (1, 9.9)
-    return (int(r["falls"] > 0), r["vx_error_mean"])
-print(min(runs, key=score))
-PY
-}
-
-summary() {  # STAGE: every quick evaluation, the choices and k in one JSON
+summary() {  # STAGE: every quick evaluation and the calibration in one JSON
   python - "$RUNS" "$1" > "$OUT/$1.json" <<'PY'
 import json, pathlib, sys
 runs = pathlib.Path(sys.argv[1])
@@ -56,55 +34,45 @@ for f in sorted((runs / "eval").glob("*.json")):
         out["evals"][f.stem] = json.loads(f.read_text())
     except ValueError:
         out["evals"][f.stem] = f.read_text()[-2000:]
-for name in ("best_baseline", "best_thermal", "joule_coeff"):
-    p = runs / name
-    out[name] = p.read_text().strip() if p.exists() else None
 c = runs / "calibrate.json"
 out["calibrate"] = json.loads(c.read_text()) if c.exists() and c.stat().st_size else None
 print(json.dumps(out))
 PY
-  cat "$OUT/$1.json" | head -c 3000; echo
+  python -c "import json,sys; d=json.load(open(sys.argv[1])); print({k: {m: v.get(m) for m in
+    ('minutes_to_protection', 'falls', 'vx_mean', 'vx_error_mean')} if isinstance(v, dict) else v
+    for k, v in d['evals'].items()})" "$OUT/$1.json"
 }
 
+rm -rf "$RUNS/eval"
 case $stage in
-  explore)
-    # compile the simulator's and the env's kernels once before four processes need them
-    python -m legged_thermal.bench --mode env --device cuda --num-envs 64 --steps 5 2>&1 | quiet | tail -1
-    for task in a1_baseline a1_thermal; do
-      for r in fast fwd; do
-        bash scripts/device/train.sh "$task" "$r" "$minutes" $(recipe "$r") &
-      done
+  baseline)
+    bash scripts/device/train.sh a1_baseline fast "$minutes"
+    python -m legged_thermal.eval.calibrate --policy "$RUNS/a1_baseline/fast/exported/policy.pt" \
+      --device cuda --json 2>&1 | quiet | tail -1 > "$RUNS/calibrate.json"
+    k=$(python -c "import json,sys; print(json.load(open(sys.argv[1]))['joule_coeff'])" "$RUNS/calibrate.json")
+    echo "$k" > "$RUNS/joule_coeff"; echo "joule_coeff: $k"
+    quick_eval a1_baseline fast walk 1.0 30 --set "env.thermal.joule_coeff=$k" &
+    quick_eval a1_baseline fast cold 1.2 2 --set "env.thermal.joule_coeff=$k" &
+    wait
+    pack a1_baseline fast; cp "$RUNS/calibrate.json" "$OUT/"
+    summary baseline ;;
+  thermal)
+    k_args=(); [ -s "$RUNS/joule_coeff" ] && k_args=(--set "env.thermal.joule_coeff=$(cat "$RUNS/joule_coeff")")
+    init=(--init-from resources/policies/a1_baseline/checkpoint.pt)
+    ls "$RUNS"/a1_baseline/fast/model_*.pt >/dev/null 2>&1 && \
+      init=(--init-from "$(ls -v "$RUNS"/a1_baseline/fast/model_*.pt | tail -1)")
+    [ "${INIT:-baseline}" = scratch ] && init=()
+    for task in a1_thermal a1_thermal_adaptive; do
+      resume_or_init=("${init[@]}"); ls "$RUNS/$task/fast"/model_*.pt >/dev/null 2>&1 && resume_or_init=()
+      bash scripts/device/train.sh "$task" fast "$minutes" "${k_args[@]}" "${resume_or_init[@]}" &
     done
     wait
-    for task in a1_baseline a1_thermal; do
-      for r in fast fwd; do quick_eval "$task" "$r" walk 1.0 1 & done
+    for task in a1_thermal a1_thermal_adaptive; do
+      quick_eval "$task" fast walk 1.0 30 "${k_args[@]}" &
+      quick_eval "$task" fast cold 1.2 2 "${k_args[@]}" &
     done
     wait
-    best a1_baseline fast fwd > "$RUNS/best_baseline"
-    best a1_thermal fast fwd > "$RUNS/best_thermal"
-    python -m legged_thermal.eval.calibrate \
-      --policy "$RUNS/a1_baseline/$(cat "$RUNS/best_baseline")/exported/policy.pt" --device cuda --json \
-      2>&1 | quiet | tail -1 > "$RUNS/calibrate.json"
-    python -c "import json,sys; print(json.load(open(sys.argv[1]))['joule_coeff'])" "$RUNS/calibrate.json" \
-      > "$RUNS/joule_coeff"
-    for task in a1_baseline a1_thermal; do for r in fast fwd; do pack "$task" "$r"; done; done
-    summary explore ;;
-  finish)
-    k=$(cat "$RUNS/joule_coeff" 2>/dev/null || echo None); r=$(cat "$RUNS/best_thermal"); b=$(cat "$RUNS/best_baseline")
-    [ "$k" = None ] && { echo "no calibrated coefficient in $RUNS/joule_coeff"; exit 5; }
-    start=$(ls -v "$RUNS/a1_thermal/$r"/model_*.pt | tail -1)
-    bash scripts/device/train.sh a1_thermal "$r" "$minutes" $(recipe "$r") --set "env.thermal.joule_coeff=$k" &
-    bash scripts/device/train.sh a1_thermal_adaptive "$r" "$minutes" $(recipe "$r") \
-      --set "env.thermal.joule_coeff=$k" --checkpoint "$start" &
-    wait
-    rm -f "$RUNS"/eval/*
-    for task in a1_baseline a1_thermal a1_thermal_adaptive; do
-      run=$r; [ $task = a1_baseline ] && run=$b
-      quick_eval "$task" "$run" walk 1.0 1 --set "env.thermal.joule_coeff=$k" &
-      quick_eval "$task" "$run" cold 1.2 2 --set "env.thermal.joule_coeff=$k" &
-    done
-    wait
-    pack a1_thermal "$r"; pack a1_thermal_adaptive "$r"
-    summary finish ;;
-  *) echo "unknown stage '$stage': expected explore or finish"; exit 2 ;;
+    for task in a1_thermal a1_thermal_adaptive; do pack "$task" fast; done
+    summary thermal ;;
+  *) echo "unknown stage '$stage': expected baseline or thermal"; exit 2 ;;
 esac

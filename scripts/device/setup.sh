@@ -7,11 +7,16 @@ export NCCL_NVLS_ENABLE=0
 export LEGGED_THERMAL_GIT_COMMIT=${LEGGED_THERMAL_GIT_COMMIT:-unknown}
 export RUNS=${RUNS:-/tmp/lt_runs}
 mkdir -p "$RUNS" "$OUT"
-pip install -q --no-deps --no-build-isolation -e . 2>&1 | tail -3
-# The device's setuptools makes a lenient editable install that ignores package_dir; link the mapped
-# folders into the package on this (throw-away) copy of the checkout instead.
-python -c "import legged_thermal.envs" 2>/dev/null || for d in envs rewards thermal resources; do
-  [ -e "legged_thermal/$d" ] || ln -s "../$d" "legged_thermal/$d"; done
-python -c "import legged_thermal.envs" || { echo "install failed"; exit 4; }
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+# Once per command: the scripts that source this file again (train.sh per run) skip the install, so that
+# runs started side by side do not race on pip's files.
+if [ -z "${LT_SETUP_DONE:-}" ]; then
+  pip install -q --no-deps --no-build-isolation -e . 2>&1 | grep -v "Running pip as the 'root'" | tail -3
+  # The device's setuptools makes a lenient editable install that ignores package_dir; link the mapped
+  # folders into the package on this (throw-away) copy of the checkout instead.
+  python -c "import legged_thermal.envs" 2>/dev/null || for d in envs rewards thermal resources; do
+    [ -e "legged_thermal/$d" ] || ln -s "../$d" "legged_thermal/$d"; done
+  python -c "import legged_thermal.envs" || { echo "install failed"; exit 4; }
+  nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+  export LT_SETUP_DONE=1
+fi
 quiet() { grep -v -E '^Module |^Warp |^   |took [0-9.]+ ms|Storing git diff' ; }

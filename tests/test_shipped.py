@@ -1,0 +1,52 @@
+"""The shipped policies: they load into today's environment and walk, with no training (CPU, MuJoCo)."""
+
+from __future__ import annotations
+
+import torch
+
+from legged_thermal.config import build
+from legged_thermal.envs.a1_thermal import A1ThermalEnv
+from legged_thermal.envs.config import TaskConfig
+from legged_thermal.envs.tasks import TASKS
+from legged_thermal.eval.endurance import Scenario, policy_path
+from legged_thermal.eval.policy import load_policy_for_eval
+from legged_thermal.learning.runner import INIT_FROM_LOAD_CFG, make_runner
+from legged_thermal.resources import default_policy, resource_path, shipped_policy
+
+
+def test_the_shipped_baseline_walks_at_the_commanded_speed() -> None:
+    path = policy_path("a1_baseline")
+    assert path == shipped_policy("a1_baseline") and path.is_file()
+    assert default_policy().is_file()
+    scenario = Scenario(minutes=4.0 / 60.0, num_envs=2, warmup_s=0.0)
+    env, policy, spec = load_policy_for_eval(path, scenario, "cpu", backend="mujoco")
+    assert spec["task"] == "a1_baseline"
+    obs = env.get_observations()
+    speeds = []
+    with torch.inference_mode():
+        for step in range(200):  # 4 s at 1 m/s with 3 kg on the back
+            obs, _, dones, _ = env.step(policy(obs["policy"]))
+            assert not dones.any(), f"a robot fell at step {step}"
+            if step >= 100:
+                speeds.append(env.sim.base_lin_vel_b[:, 0].clone())
+    mean_vx = torch.stack(speeds).mean().item()
+    assert 0.8 < mean_vx < 1.2, mean_vx
+
+
+def test_the_shipped_baseline_checkpoint_starts_the_thermal_task() -> None:
+    """``train.py --task a1_thermal --init-from resources/policies/a1_baseline/checkpoint.pt`` loads, and
+    its networks act as the shipped export does."""
+    cfg = build(TaskConfig, TASKS.get("a1_thermal").files(), ["env.num_envs=2"])
+    env = A1ThermalEnv(cfg, device="cpu", backend="mujoco")
+    runner = make_runner(env, cfg.train, None, "cpu")
+    runner.load(
+        resource_path("policies", "a1_baseline", "checkpoint.pt"),
+        load_cfg=INIT_FROM_LOAD_CFG,
+        ignore_spec_keys=("task",),
+    )
+    runner.alg.eval_mode()
+    actor = runner.alg.get_policy().as_jit().eval()
+    exported = torch.jit.load(str(shipped_policy("a1_baseline")))
+    history = env.get_observations()["policy"] + 0.1 * torch.randn(2, 342)
+    with torch.no_grad():
+        torch.testing.assert_close(actor(history), exported(history))
