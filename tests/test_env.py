@@ -39,9 +39,11 @@ def test_task_files_set_the_paper_weights() -> None:
         "foot_clearance": -0.01,
         "action_rate_l2": -0.01,
         "action_smoothness_l2": -0.01,
-        "motor_temperature_cbf": 2.0,
+        "motor_temperature_cbf": 0.1,  # table 2: 2.0; lowered, see the task file and docs/RESULTS.md
     }
     assert baseline.rewards["motor_temperature_cbf"].weight == 0.0
+    assert thermal.env.only_positive_rewards and task_config("a1_thermal_adaptive").env.only_positive_rewards
+    assert not baseline.env.only_positive_rewards  # as the shipped baseline was trained
     assert baseline.rewards["termination"] == thermal.rewards["termination"]
 
 

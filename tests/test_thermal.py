@@ -6,12 +6,14 @@ import json
 import math
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from legged_thermal.eval.calibrate import write_calibration
 from legged_thermal.thermal.cbf import CBFConfig, cbf_barrier, derive_gamma_T
 from legged_thermal.thermal.network import (
     ThermalNetwork,
@@ -62,7 +64,13 @@ def test_packaged_a1_file(a1: ThermalParams) -> None:
     assert a1.resistance_of("PC -- ambient") == 1.5
     assert a1.capacitance_of("PC") == 1500.0
     assert a1.constant_power == (12.0,)
-    assert (a1.joule_coeff, a1.driver_power, a1.friction_torque) == (0.4, 1.0, 0.2)
+    assert (a1.driver_power, a1.friction_torque) == (1.0, 0.2)
+    raw = tomllib.loads(default_params_path().read_text())
+    assert raw["heat"]["joule_coeff"] == 0.4  # the estimate stays in [heat]
+    if raw["calibration"]["status"] == "calibrated":  # and the calibrated value replaces it
+        assert a1.joule_coeff == raw["calibration"]["joule_coeff"] and "calibrated" in a1.note
+    else:
+        assert a1.joule_coeff == 0.4
     assert "estimate" in a1.note
 
 
@@ -70,10 +78,9 @@ def test_joule_coeff_override_and_calibration(a1: ThermalParams, tmp_path: Path)
     assert a1.replace(joule_coeff=0.33).joule_coeff == 0.33
     with pytest.raises(ThermalParamsError, match="joule_coeff"):
         a1.replace(joule_coeff=-1.0)
-    text = default_params_path().read_text()
-    calibrated = text.replace("# joule_coeff = 0.4", "joule_coeff = 0.31")
     path = tmp_path / "calibrated.toml"
-    path.write_text(calibrated)
+    path.write_text(default_params_path().read_text())
+    write_calibration(path, 0.31, "a test")
     params = load_thermal_params(path)
     assert params.joule_coeff == 0.31 and "calibrated" in params.note
 
@@ -181,7 +188,7 @@ def test_zoh_step_equals_fine_rk4(a1: ThermalParams) -> None:
         tau = 12.0 * torch.rand(1, 12, generator=generator, dtype=F64)
         speed = 10.0 * torch.rand(1, 12, generator=generator, dtype=F64) - 5.0
         heat = constant_heat(a1).clone()
-        heat[:12] += 0.4 * tau[0] ** 2 + 0.2 * speed[0].abs()
+        heat[:12] += a1.joule_coeff * tau[0] ** 2 + 0.2 * speed[0].abs()
         u = torch.cat([heat, torch.tensor([22.0], dtype=F64)])
         x = _rk4(F, G, x, u, 0.5, 50)
         _, dTdt = net.step(tau, speed)
@@ -205,7 +212,7 @@ def test_steady_state_is_linear_solution(a1: ThermalParams) -> None:
     F, G = state_space_matrices(a1)
     for env in range(2):
         heat = constant_heat(a1).clone()
-        heat[:12] += 0.4 * tau[env] ** 2 + 0.2 * speed[env]
+        heat[:12] += a1.joule_coeff * tau[env] ** 2 + 0.2 * speed[env]
         u = torch.cat([heat, ambient[env : env + 1]])
         assert torch.allclose(steady[env, :13], torch.linalg.solve(F, -G @ u), atol=1e-10)
         assert steady[env, 13] == ambient[env]
