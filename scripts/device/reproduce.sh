@@ -1,8 +1,11 @@
-# The reproduction (issues 6, 8, 11) in two device calls after staging the devpack (one GPU):
+# The reproduction (issues 6, 8, 11) on one GPU, after staging the devpack:
 #   bash scripts/device/reproduce.sh baseline MINUTES  # train a1_baseline (fast preset), calibrate the
-#                                                      # Joule coefficient on it; about MINUTES + 3.5 min
+#                                                      # Joule coefficient on it, evaluate it (10 min)
 #   bash scripts/device/reproduce.sh thermal MINUTES   # a1_thermal and a1_thermal_adaptive side by side,
-#                                                      # started from the baseline's networks; + 3 min
+#                                                      # started from the baseline's networks; a second
+#                                                      # call continues both runs
+# A call takes MINUTES + about 2 min, + 2.5 min for the kernel compile on a fresh machine: keep MINUTES at
+# 4 for the first call of a machine (the call limit is 10 min).
 # thermal without a baseline stage before it starts from the shipped resources/policies/a1_baseline;
 # INIT=scratch trains both from random networks instead. State between calls lives in $RUNS (the tree
 # is sent afresh with every call); each run comes back as $OUT/<task>-<run>.tar.gz, the quick
@@ -44,6 +47,9 @@ PY
 }
 
 rm -rf "$RUNS/eval"
+# Compile the simulator's and the env's kernels once (155 s on a fresh H200, seconds when cached) before
+# runs side by side would compile them at the same time.
+python -m legged_thermal.bench --mode env --device cuda --num-envs 64 --steps 5 2>&1 | quiet | tail -1 | cut -c1-200
 case $stage in
   baseline)
     bash scripts/device/train.sh a1_baseline fast "$minutes"
@@ -51,7 +57,7 @@ case $stage in
       --device cuda --json 2>&1 | quiet | tail -1 > "$RUNS/calibrate.json"
     k=$(python -c "import json,sys; print(json.load(open(sys.argv[1]))['joule_coeff'])" "$RUNS/calibrate.json")
     echo "$k" > "$RUNS/joule_coeff"; echo "joule_coeff: $k"
-    quick_eval a1_baseline fast walk 1.0 30 --set "env.thermal.joule_coeff=$k" &
+    quick_eval a1_baseline fast walk 1.0 10 --set "env.thermal.joule_coeff=$k" &
     quick_eval a1_baseline fast cold 1.2 2 --set "env.thermal.joule_coeff=$k" &
     wait
     pack a1_baseline fast; cp "$RUNS/calibrate.json" "$OUT/"
@@ -68,7 +74,7 @@ case $stage in
     done
     wait
     for task in a1_thermal a1_thermal_adaptive; do
-      quick_eval "$task" fast walk 1.0 30 "${k_args[@]}" &
+      quick_eval "$task" fast walk 1.0 10 "${k_args[@]}" &
       quick_eval "$task" fast cold 1.2 2 "${k_args[@]}" &
     done
     wait
