@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -282,7 +281,7 @@ def test_ctrl_c_while_a_message_is_added_waits_for_the_message(tmp_path):
     with pytest.raises(KeyboardInterrupt), McapWriter(path) as writer:
         writer.log_scalars("/x", 0.0, {"v": 0})
         with mcap_log._sigint_deferred():
-            os.kill(os.getpid(), signal.SIGINT)  # arrives mid-write: held back until the block ends
+            signal.raise_signal(signal.SIGINT)  # arrives mid-write (in this thread): held back until the end
             completed.append(True)
     assert completed == [True]
     assert len(read_mcap(path)["/x"]) == 1
