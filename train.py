@@ -34,8 +34,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--init-from",
         metavar="CHECKPOINT",
         help="start a new run from the networks of this checkpoint, which may be of another task with the "
-        "same observations (e.g. a1_thermal from an a1_baseline policy); iterations and optimisers start "
-        "fresh, the randomisation curriculum goes on from the checkpoint's iteration",
+        "same observations (e.g. a1_thermal from an a1_baseline policy), with its optimiser states; the "
+        "iteration count starts at 0, the randomisation curriculum goes on from the checkpoint's iteration",
     )
     parser.add_argument("--preset", choices=preset_names(), help="training preset layered over the task")
     parser.add_argument("--config", action="append", default=[], help="extra TOML file layered over the task")

@@ -194,7 +194,21 @@ def test_init_from_takes_the_networks_of_another_task(tmp_path: Path) -> None:
     assert calls == [] and result.next_iteration == 0  # iterations start fresh
     _assert_equal(result.runner.alg.actor.state_dict(), stored["actor_state_dict"])
     _assert_equal(result.runner.alg.critic.state_dict(), stored["critic_state_dict"])
-    assert not result.runner.alg.optimizer.state  # a fresh Adam, not the baseline's moments
+    # The Adams go on too (fresh ones would move every weight by the full learning rate at once)
+    _assert_equal(result.runner.alg.optimizer.state_dict(), stored["optimizer_state_dict"])
+    _assert_equal(result.runner.alg.encoder.optimizer.state_dict(), stored["hio_optimizer_state_dict"])
+    assert result.runner.alg.learning_rate == stored["optimizer_state_dict"]["param_groups"][0]["lr"]
+
+    weights_only = {k: v for k, v in stored.items() if "optimizer" not in k}
+    save_checkpoint(tmp_path / "weights.pt", weights_only)
+    with pytest.raises(CheckpointError, match="no optimiser state"):
+        train(
+            env,
+            small_cfg(max_iterations=0),
+            tmp_path / "e",
+            init_from=tmp_path / "weights.pt",
+            export_spec=thermal_spec,
+        )
 
     other_obs = env.policy_spec() | {
         "task": "thermal",

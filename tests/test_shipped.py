@@ -34,8 +34,8 @@ def test_the_shipped_baseline_walks_at_the_commanded_speed() -> None:
 
 
 def test_the_shipped_baseline_checkpoint_starts_the_thermal_task() -> None:
-    """``train.py --task a1_thermal --init-from resources/policies/a1_baseline/checkpoint.pt`` loads, and
-    its networks act as the shipped export does."""
+    """``train.py --task a1_thermal --init-from resources/policies/a1_baseline/checkpoint.pt`` loads (networks
+    and optimiser states), and its networks act as the shipped export does."""
     cfg = build(TaskConfig, TASKS.get("a1_thermal").files(), ["env.num_envs=2"])
     env = A1ThermalEnv(cfg, device="cpu", backend="mujoco")
     runner = make_runner(env, cfg.train, None, "cpu")

@@ -40,6 +40,7 @@ from rsl_rl.utils.logger import Logger
 
 from legged_thermal.learning.checkpoint import (
     METADATA_KEY,
+    CheckpointError,
     atomic_write,
     checkpoint_metadata,
     latest_checkpoint,
@@ -252,8 +253,11 @@ def make_train_cfg(cfg: TrainConfig) -> dict[str, Any]:
     }
 
 
-INIT_FROM_LOAD_CFG = {"actor": True, "critic": True, "optimizer": False, "iteration": False}
-"""What ``train(init_from=...)`` takes from a checkpoint: the networks only."""
+INIT_FROM_LOAD_CFG = {"actor": True, "critic": True, "optimizer": True, "iteration": False}
+"""What ``train(init_from=...)`` takes from a checkpoint: the networks and both optimisers (with PPO's
+learning rate), not the iteration. Fresh Adams would wreck a trained policy: their first steps move every
+weight by the full learning rate (measured on the shipped baseline, 64 envs: KL 1.07 after one PPO step at
+1e-3, 1.41 after 20 encoder steps)."""
 
 
 class TimeBudgetReached(Exception):
@@ -451,6 +455,11 @@ class HIORunner(OnPolicyRunner):
         if "spec" in expected:
             expected["spec"] = {k: v for k, v in expected["spec"].items() if k not in ignore_spec_keys}
         data = load_checkpoint(path, expected=expected, map_location=map_location or self.device)
+        if (load_cfg is None or load_cfg.get("optimizer")) and "optimizer_state_dict" not in data:
+            raise CheckpointError(
+                f"{path} has no optimiser state (a policy-only file?): resuming or starting from it needs a "
+                "training checkpoint model_*.pt."
+            )
         if self.alg.load(data, load_cfg, strict):
             self.current_learning_iteration = int(data["iter"]) + 1
         return data["infos"]
@@ -529,9 +538,9 @@ def train(
         resume_from: Checkpoint to continue from (weights, optimiser states, learning rate, encoder,
             iteration);
             e.g. ``latest_checkpoint(old_run_dir)``.
-        init_from: Checkpoint whose actor (with the encoder) and critic weights start a new run, possibly of
-            another task with the same observations (e.g. ``a1_thermal`` from an ``a1_baseline`` policy);
-            iteration count and optimisers start fresh. Not together with ``resume_from``.
+        init_from: Checkpoint whose actor (with the encoder), critic and optimiser states start a new run,
+            possibly of another task with the same observations (e.g. ``a1_thermal`` from an
+            ``a1_baseline`` policy); the iteration count starts at 0. Not together with ``resume_from``.
         export_spec: The env's ``policy_spec()``: stored in checkpoints and written to
             ``exported/policy.json``.
         on_iteration: ``on_iteration(iteration, scalars)`` after every iteration.
