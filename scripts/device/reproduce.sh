@@ -3,7 +3,8 @@
 #                                                      # Joule coefficient on it, evaluate it (10 min)
 #   bash scripts/device/reproduce.sh thermal MINUTES   # a1_thermal and a1_thermal_adaptive side by side,
 #                                                      # started from the baseline's networks; a second
-#                                                      # call continues both runs
+#                                                      # call continues the runs. CBF_WEIGHTS="0.1 0.05"
+#                                                      # trains one a1_thermal run per weight
 # A call takes MINUTES + about 2 min, + 2.5 min for the kernel compile on a fresh machine: keep MINUTES at
 # 4 for the first call of a machine (the call limit is 10 min).
 # thermal without a baseline stage before it starts from the shipped resources/policies/a1_baseline;
@@ -63,22 +64,30 @@ case $stage in
     pack a1_baseline fast; cp "$RUNS/calibrate.json" "$OUT/"
     summary baseline ;;
   thermal)
+    # One a1_thermal run per CBF weight in $CBF_WEIGHTS (default: the task's 0.1), and a1_thermal_adaptive
+    # with the first weight, all side by side; run names w<weight>.
+    weights=(${CBF_WEIGHTS:-0.1})
     k_args=(); [ -s "$RUNS/joule_coeff" ] && k_args=(--set "env.thermal.joule_coeff=$(cat "$RUNS/joule_coeff")")
     init=(--init-from resources/policies/a1_baseline/checkpoint.pt)
     ls "$RUNS"/a1_baseline/fast/model_*.pt >/dev/null 2>&1 && \
       init=(--init-from "$(ls -v "$RUNS"/a1_baseline/fast/model_*.pt | tail -1)")
     [ "${INIT:-baseline}" = scratch ] && init=()
-    for task in a1_thermal a1_thermal_adaptive; do
-      resume_or_init=("${init[@]}"); ls "$RUNS/$task/fast"/model_*.pt >/dev/null 2>&1 && resume_or_init=()
-      bash scripts/device/train.sh "$task" fast "$minutes" "${k_args[@]}" "${resume_or_init[@]}" &
+    runs=(); for w in "${weights[@]}"; do runs+=("a1_thermal w$w"); done
+    runs+=("a1_thermal_adaptive w${weights[0]}")
+    for entry in "${runs[@]}"; do
+      read -r task run <<< "$entry"
+      start_args=("${init[@]}"); ls "$RUNS/$task/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
+      bash scripts/device/train.sh "$task" "$run" "$minutes" "${k_args[@]}" "${start_args[@]}" \
+        --set "rewards.motor_temperature_cbf.weight=${run#w}" &
     done
     wait
-    for task in a1_thermal a1_thermal_adaptive; do
-      quick_eval "$task" fast walk 1.0 10 "${k_args[@]}" &
-      quick_eval "$task" fast cold 1.2 2 "${k_args[@]}" &
+    for entry in "${runs[@]}"; do
+      read -r task run <<< "$entry"
+      quick_eval "$task" "$run" walk 1.0 10 "${k_args[@]}" &
+      quick_eval "$task" "$run" cold 1.2 2 "${k_args[@]}" &
     done
     wait
-    for task in a1_thermal a1_thermal_adaptive; do pack "$task" fast; done
+    for entry in "${runs[@]}"; do read -r task run <<< "$entry"; pack "$task" "$run"; done
     summary thermal ;;
   *) echo "unknown stage '$stage': expected baseline or thermal"; exit 2 ;;
 esac
