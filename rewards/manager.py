@@ -42,7 +42,9 @@ class RewardManager:
         self._scale = torch.tensor(
             [[term.params.weight * dt] for term in self.terms.values()], device=device
         ).reshape(len(self.names), 1)
-        self._after_clip = torch.tensor([term.after_clip for term in self.terms.values()], device=device)
+        self._after_clip = torch.tensor(
+            [term.after_clip for term in self.terms.values()], dtype=torch.bool, device=device
+        )
         self._values = torch.zeros(len(self.names), num_envs, device=device)
         self._sums = torch.zeros(len(self.names), num_envs, device=device)
 

@@ -140,7 +140,7 @@ class HIOActor(MLPModel):
         self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state: HiddenState = None
     ) -> torch.Tensor:
         """MLP input [current frame, velocity estimate, latent], shape (B, frame_dim + velocity_dim +
-        latent_dim)."""
+        latent_dim); the encoder output recorded at sampling time when ``obs`` carries it (PPO's update)."""
         history = self.encoder_input(obs)
         if HIO_CODE_KEY in obs.keys():  # noqa: SIM118 (TensorDict has no plain `in`)
             code = obs[HIO_CODE_KEY]
