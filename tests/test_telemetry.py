@@ -276,13 +276,19 @@ def test_messages_are_plain_json(logged):
 
 
 def test_ctrl_c_while_a_message_is_added_waits_for_the_message(tmp_path):
+    # Python's own handler, whatever earlier tests left; the Ctrl-C is delivered by calling the handler in
+    # force, as the interpreter does (an OS-level signal raced with other threads in the CI runs)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     path = tmp_path / "sigint.mcap"
     completed = []
-    with pytest.raises(KeyboardInterrupt), McapWriter(path) as writer:
-        writer.log_scalars("/x", 0.0, {"v": 0})
-        with mcap_log._sigint_deferred():
-            signal.raise_signal(signal.SIGINT)  # arrives mid-write (in this thread): held back until the end
-            completed.append(True)
+    try:
+        with pytest.raises(KeyboardInterrupt), McapWriter(path) as writer:
+            writer.log_scalars("/x", 0.0, {"v": 0})
+            with mcap_log._sigint_deferred():
+                signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # arrives mid-write: held back
+                completed.append(True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert completed == [True]
     assert len(read_mcap(path)["/x"]) == 1
 
