@@ -29,8 +29,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--backend",
         choices=("newton", "mujoco"),
-        default="newton",
-        help="newton (batched, Warp) or mujoco (plain MuJoCo, CPU: sim-to-sim)",
+        help="newton (batched, Warp) or mujoco (plain MuJoCo, CPU: sim-to-sim); default mujoco on the "
+        "CPU, newton otherwise",
     )
     parser.add_argument("--num-envs", type=int, default=1, help="envs to simulate (default 1)")
     parser.add_argument("--device", help="cuda or cpu (default: cuda when present)")

@@ -21,6 +21,7 @@ def main(args: argparse.Namespace) -> int:
     from legged_thermal.train import default_device
 
     device = "cpu" if args.backend == "mujoco" else (args.device or default_device())
+    backend = args.backend or ("mujoco" if device.startswith("cpu") else "newton")
     num_envs = args.num_envs
     scenario = Scenario(
         minutes=args.seconds / 60.0,
@@ -34,9 +35,7 @@ def main(args: argparse.Namespace) -> int:
     )
     if args.checkpoint:
         source = Path(args.checkpoint)
-        env, policy, spec = load_checkpoint_for_eval(
-            source, args.task, scenario, device, backend=args.backend
-        )
+        env, policy, spec = load_checkpoint_for_eval(source, args.task, scenario, device, backend=backend)
     else:
         source = policy_path(args.policy)
         if not args.policy and not source.is_file():
@@ -47,15 +46,13 @@ def main(args: argparse.Namespace) -> int:
                 "  python play.py --policy logs/a1_thermal/<run>/exported/policy.pt"
             )
             return 1
-        env, policy, spec = load_policy_for_eval(source, scenario, device, backend=args.backend)
+        env, policy, spec = load_policy_for_eval(source, scenario, device, backend=backend)
     stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
     mcap = (
-        Path(args.mcap)
-        if args.mcap
-        else Path("logs/play") / f"{source.parent.name}_{args.backend}_{stamp}.mcap"
+        Path(args.mcap) if args.mcap else Path("logs/play") / f"{source.parent.name}_{backend}_{stamp}.mcap"
     )
     print(
-        f"playing {source} ({args.backend}, {device}, {num_envs} env(s)) for {args.seconds:g} s: "
+        f"playing {source} ({backend}, {device}, {num_envs} env(s)) for {args.seconds:g} s: "
         f"command {args.command}, payload {args.payload:g} kg, ambient {args.ambient:g} C"
     )
     with open_telemetry(mcap, env) as telemetry:
