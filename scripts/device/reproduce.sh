@@ -6,7 +6,8 @@
 #                                                      # call continues the runs. CBF_WEIGHTS="0.1 0.05"
 #                                                      # trains one a1_thermal run per weight
 # A call takes MINUTES + about 2 min, + 2.5 min for the kernel compile on a fresh machine: keep MINUTES at
-# 4 for the first call of a machine (the call limit is 10 min).
+# 3 for the first call of a machine (the call limit is 10 min; three runs and six evaluations take longer
+# to start and finish than one).
 # thermal without a baseline stage before it starts from the shipped resources/policies/a1_baseline;
 # INIT=scratch trains both from random networks instead. State between calls lives in $RUNS (the tree
 # is sent afresh with every call); each run comes back as $OUT/<task>-<run>.tar.gz, the quick
