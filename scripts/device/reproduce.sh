@@ -8,8 +8,8 @@
 # A call takes MINUTES + about 2 min, + 2.5 min for the kernel compile on a fresh machine: keep MINUTES at
 # 3 for the first call of a machine (the call limit is 10 min; three runs and six evaluations take longer
 # to start and finish than one).
-# thermal without a baseline stage before it starts from the shipped resources/policies/a1_baseline;
-# INIT=scratch trains both from random networks instead. State between calls lives in $RUNS (the tree
+# thermal without a baseline stage before it starts from the shipped resources/policies/a1_baseline.
+# State between calls lives in $RUNS (the tree
 # is sent afresh with every call); each run comes back as $OUT/<task>-<run>.tar.gz, the quick
 # evaluations (GPU, Newton) as $OUT/<stage>.json.
 source scripts/device/setup.sh
@@ -65,21 +65,23 @@ case $stage in
     pack a1_baseline fast; cp "$RUNS/calibrate.json" "$OUT/"
     summary baseline ;;
   thermal)
-    # One a1_thermal run per CBF weight in $CBF_WEIGHTS (default: the task's 0.1), and a1_thermal_adaptive
-    # with the first weight, all side by side; run names w<weight>.
+    # One a1_thermal run per CBF weight in $CBF_WEIGHTS (default: the task's 0.1) and a1_thermal_adaptive
+    # with the first weight, started from the baseline (run names w<weight>); SCRATCH=1 adds an a1_thermal
+    # run from random networks with the first weight (s<weight>). All side by side.
     weights=(${CBF_WEIGHTS:-0.1})
     k_args=(); [ -s "$RUNS/joule_coeff" ] && k_args=(--set "env.thermal.joule_coeff=$(cat "$RUNS/joule_coeff")")
     init=(--init-from resources/policies/a1_baseline/checkpoint.pt)
     ls "$RUNS"/a1_baseline/fast/model_*.pt >/dev/null 2>&1 && \
       init=(--init-from "$(ls -v "$RUNS"/a1_baseline/fast/model_*.pt | tail -1)")
-    [ "${INIT:-baseline}" = scratch ] && init=()
     runs=(); for w in "${weights[@]}"; do runs+=("a1_thermal w$w"); done
     runs+=("a1_thermal_adaptive w${weights[0]}")
+    [ "${SCRATCH:-0}" = 1 ] && runs+=("a1_thermal s${weights[0]}")
     for entry in "${runs[@]}"; do
       read -r task run <<< "$entry"
-      start_args=("${init[@]}"); ls "$RUNS/$task/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
+      start_args=(); [ "${run:0:1}" = w ] && start_args=("${init[@]}")
+      ls "$RUNS/$task/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
       bash scripts/device/train.sh "$task" "$run" "$minutes" "${k_args[@]}" "${start_args[@]}" \
-        --set "rewards.motor_temperature_cbf.weight=${run#w}" &
+        --set "rewards.motor_temperature_cbf.weight=${run:1}" &
     done
     wait
     for entry in "${runs[@]}"; do
