@@ -79,8 +79,10 @@ def test_resume_continues_the_latest_checkpoint(tmp_path: Path) -> None:
     assert "it     2/3" in second.stdout  # the resumed command ran iteration 2 only
     assert len(list(run.glob("train*.mcap"))) == 2  # the first command's log is kept
 
-    # The thermal task starts from the baseline's networks (a new run of another task)
-    start = ["--init-from", str(run / "model_2.pt"), "--run-name", "t", "--log-root", str(tmp_path)]
+    # The thermal task starts from the shipped baseline's networks (a new run of another task; that
+    # checkpoint was written on a GPU, so this also reads CUDA tensors on a CPU-only machine)
+    shipped = Path(__file__).resolve().parents[1] / "resources" / "policies" / "a1_baseline" / "checkpoint.pt"
+    start = ["--init-from", str(shipped), "--run-name", "t", "--log-root", str(tmp_path)]
     both = train("--task", "a1_thermal", *start, "--resume")
     assert both.returncode == 2 and "cannot be combined" in both.stdout
     thermal = train("--task", "a1_thermal", "--max-iterations", "1", *start)
