@@ -422,6 +422,25 @@ def test_ppo_update_sees_the_encoder_output_that_sampled_the_actions() -> None:
     assert recomputed_kls[-1].mean().item() > 1e-6  # re-encoding would have shifted the distribution
 
 
+@pytest.mark.parametrize("encoder_lr", [1e-3, 0.0])
+def test_encoder_drift_kl_measures_the_encoder_steps(encoder_lr: float) -> None:
+    env = FakeEnv()
+    cfg = TrainConfig(hio=HIOConfig(learning_rate=encoder_lr), runner=small_cfg().runner)
+    alg = make_runner(env, cfg, None).alg
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(8):
+            actions = alg.act(obs)
+            obs, rewards, dones, extras = env.step(actions)
+            alg.process_env_step(obs, rewards, dones, extras)
+        alg.compute_returns(obs)
+    drift = alg.update()["hio_drift_kl"]
+    if encoder_lr > 0.0:
+        assert drift > 1e-7
+    else:  # a frozen encoder gives the recorded code back: no drift at all
+        assert drift == pytest.approx(0.0, abs=1e-9)
+
+
 def _distributed_worker(rank: int, world_size: int, port: int, out_dir: str) -> None:
     """One rank of a two-process CPU (gloo) PPO update; reports its encoder and policy parameters."""
     import os

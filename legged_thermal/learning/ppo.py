@@ -74,8 +74,9 @@ class HIORolloutStorage(RolloutStorage):
 class HIOPPO(PPO):
     """PPO whose actor contains an HIO encoder trained by its own optimiser, once per PPO mini-batch.
 
-    ``update()`` returns rsl-rl's losses plus ``hio_vel_mse``, ``hio_swap`` (the two HIO losses) and
-    ``hio_vel_error_mps`` (mean L2 error of the velocity estimate [m/s]); the runner logs them as
+    ``update()`` returns rsl-rl's losses plus ``hio_vel_mse``, ``hio_swap`` (the two HIO losses),
+    ``hio_vel_error_mps`` (mean L2 error of the velocity estimate [m/s]) and ``hio_drift_kl`` (how far the
+    encoder's steps alone moved the policy, see :meth:`_encoder_drift_kl`); the runner logs them as
     ``Loss/<key>``.
     """
 
@@ -118,6 +119,8 @@ class HIOPPO(PPO):
         self.storage.on_mini_batch = self._update_encoder
         self._hio_sums: dict[str, float] = defaultdict(float)
         self._hio_updates = 0
+        self._last_observations: TensorDict | None = None
+        """The last mini-batch's observations, for :meth:`_encoder_drift_kl`."""
 
     @property
     def encoder(self) -> nn.Module:
@@ -154,7 +157,21 @@ class HIOPPO(PPO):
         loss_dict["hio_vel_error_mps"] = (
             self._hio_sums["vel_error"] / count / self._raw_actor.velocity_obs_scale
         )
+        loss_dict["hio_drift_kl"] = self._encoder_drift_kl()
         return loss_dict
+
+    def _encoder_drift_kl(self) -> float:
+        """How far this update's encoder steps alone move the policy: the mean KL between the action
+        distributions on the last mini-batch's recorded encoder output and on the updated encoder's."""
+        if self._last_observations is None:
+            return 0.0
+        actor = self._raw_actor
+        params = []
+        with torch.no_grad():
+            for obs in (self._last_observations, self._last_observations.exclude(HIO_CODE_KEY)):
+                actor.distribution.update(actor.mlp(actor.get_latent(obs)))  # type: ignore[union-attr]
+                params.append(tuple(p.clone() for p in actor.output_distribution_params))
+            return float(actor.get_kl_divergence(params[0], params[1]).mean())
 
     def save(self) -> dict:
         """rsl-rl's dict plus the encoder optimiser state (the encoder weights are in the actor's)."""
@@ -195,6 +212,7 @@ class HIOPPO(PPO):
         for name, value in losses.items():
             self._hio_sums[name] += value
         self._hio_updates += 1
+        self._last_observations = observations
 
     def _reduce_encoder_gradients(self, params: Iterable[nn.Parameter]) -> None:
         """Average encoder gradients across GPUs, as rsl-rl does for the policy."""
