@@ -16,11 +16,12 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def git_commit() -> str:
-    """The checkout's commit, with ``-dirty`` when there are uncommitted changes.
-
-    Outside a git checkout (a copy of the tree on another machine) it is ``$LEGGED_THERMAL_GIT_COMMIT``
-    when set, else ``unknown``.
+    """``$LEGGED_THERMAL_GIT_COMMIT`` when set (a copy of the tree on another machine: its own git state, if
+    any, is not this tree's; on the GPU machine it reported a stale commit as "-dirty"), else the checkout's
+    commit with ``-dirty`` when there are uncommitted changes, else ``unknown``.
     """
+    if os.environ.get("LEGGED_THERMAL_GIT_COMMIT"):
+        return os.environ["LEGGED_THERMAL_GIT_COMMIT"]
     try:
         commit = subprocess.run(
             ["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
@@ -32,7 +33,7 @@ def git_commit() -> str:
             check=True,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        return os.environ.get("LEGGED_THERMAL_GIT_COMMIT", "unknown")
+        return "unknown"
     return commit + ("-dirty" if dirty else "")
 
 
