@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import json
 import os
 from pathlib import Path
@@ -161,15 +162,17 @@ def main(args: argparse.Namespace) -> int:
     env.common_step_counter = curriculum_iteration * cfg.train.runner.num_steps_per_env  # curriculum goes on
     where = f"{info['device_name']} (rank {rank()} of {world_size()})"
     print(f"task {args.task}: {env.num_envs} envs on {where}, run folder {run_dir}")
+    run = functools.partial(
+        train,
+        env,
+        cfg.train,
+        run_dir,
+        resume_from=resume_from,
+        init_from=init_from,
+        export_spec=env.policy_spec(),
+    )
     if rank() != 0:  # only rank 0 writes the run folder; rsl-rl logs and checkpoints on rank 0 only
-        train(
-            env,
-            cfg.train,
-            run_dir,
-            resume_from=resume_from,
-            init_from=init_from,
-            export_spec=env.policy_spec(),
-        )
+        run()
         return 0
     # A resumed command keeps the earlier commands' records and adds its own beside them.
     suffix = "" if resume_from is None else f"_{datetime.datetime.now():%Y-%m-%d_%H-%M-%S}"
@@ -177,14 +180,6 @@ def main(args: argparse.Namespace) -> int:
     (run_dir / f"config{suffix}.toml").write_text(to_toml(cfg))
     (run_dir / f"run_info{suffix}.json").write_text(json.dumps(info, indent=2) + "\n")
     with McapWriter(run_dir / f"train{suffix}.mcap", metadata={"run_info": json.dumps(info)}) as log:
-        train(
-            env,
-            cfg.train,
-            run_dir,
-            resume_from=resume_from,
-            init_from=init_from,
-            export_spec=env.policy_spec(),
-            on_iteration=lambda it, scalars: log.log_scalars("/train/scalars", float(it), scalars),
-        )
+        run(on_iteration=lambda it, scalars: log.log_scalars("/train/scalars", float(it), scalars))
     print(f"done: checkpoints and exported/policy.pt in {run_dir}")
     return 0

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 from rsl_rl.env import VecEnv
+from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
 from legged_thermal.learning.checkpoint import (
@@ -389,34 +390,35 @@ def test_returns_and_advantages_match_hand_computed_gae() -> None:
     torch.testing.assert_close(alg.storage.observations[HIO_TARGET_KEY], torch.stack(targets))
 
 
-def test_ppo_update_sees_the_encoder_output_that_sampled_the_actions() -> None:
-    """The encoder trains between mini-batches; PPO's ratio and KL still start from the sampling policy."""
-    env = FakeEnv()
-    alg = make_runner(env, small_cfg(), None).alg
+def collect_rollout(alg: HIOPPO, env: FakeEnv, steps: int) -> None:
+    """Fill the rollout storage as rsl-rl's runner does, and compute the returns."""
     obs = env.get_observations()
     with torch.inference_mode():
-        for _ in range(8):
+        for _ in range(steps):
             actions = alg.act(obs)
             obs, rewards, dones, extras = env.step(actions)
             alg.process_env_step(obs, rewards, dones, extras)
         alg.compute_returns(obs)
+
+
+def test_ppo_update_sees_the_encoder_output_that_sampled_the_actions() -> None:
+    """The encoder trains between mini-batches; PPO's ratio and KL still start from the sampling policy."""
+    env = FakeEnv()
+    alg = make_runner(env, small_cfg(), None).alg
+    collect_rollout(alg, env, steps=8)
     encoder_before = [p.detach().clone() for p in alg.encoder.parameters()]
+
+    def kl_to_sampling(batch: RolloutStorage.Batch, observations: TensorDict) -> torch.Tensor:
+        with torch.no_grad():
+            alg.actor(observations, stochastic_output=True)
+            return alg.actor.get_kl_divergence(
+                batch.old_distribution_params, alg.actor.output_distribution_params
+            )
+
     kls, recomputed_kls = [], []
     for batch in alg.storage.mini_batch_generator(2, 3):  # each batch first takes an encoder step
-        with torch.no_grad():
-            alg.actor(batch.observations, stochastic_output=True)
-            kls.append(
-                alg.actor.get_kl_divergence(
-                    batch.old_distribution_params, alg.actor.output_distribution_params
-                )
-            )
-            fresh = batch.observations.exclude(HIO_CODE_KEY)
-            alg.actor(fresh, stochastic_output=True)
-            recomputed_kls.append(
-                alg.actor.get_kl_divergence(
-                    batch.old_distribution_params, alg.actor.output_distribution_params
-                )
-            )
+        kls.append(kl_to_sampling(batch, batch.observations))
+        recomputed_kls.append(kl_to_sampling(batch, batch.observations.exclude(HIO_CODE_KEY)))
     assert any(not torch.equal(a, b) for a, b in zip(encoder_before, alg.encoder.parameters(), strict=True))
     assert max(kl.abs().max().item() for kl in kls) < 1e-6
     assert recomputed_kls[-1].mean().item() > 1e-6  # re-encoding would have shifted the distribution
@@ -427,13 +429,7 @@ def test_encoder_drift_kl_measures_the_encoder_steps(encoder_lr: float) -> None:
     env = FakeEnv()
     cfg = TrainConfig(hio=HIOConfig(learning_rate=encoder_lr), runner=small_cfg().runner)
     alg = make_runner(env, cfg, None).alg
-    obs = env.get_observations()
-    with torch.inference_mode():
-        for _ in range(8):
-            actions = alg.act(obs)
-            obs, rewards, dones, extras = env.step(actions)
-            alg.process_env_step(obs, rewards, dones, extras)
-        alg.compute_returns(obs)
+    collect_rollout(alg, env, steps=8)
     drift = alg.update()["hio_drift_kl"]
     if encoder_lr > 0.0:
         assert drift > 1e-7

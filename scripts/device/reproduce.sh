@@ -9,9 +9,8 @@
 # 3 for the first call of a machine (the call limit is 10 min; three runs and six evaluations take longer
 # to start and finish than one).
 # thermal without a baseline stage before it starts from the shipped resources/policies/a1_baseline.
-# State between calls lives in $RUNS (the tree
-# is sent afresh with every call); each run comes back as $OUT/<task>-<run>.tar.gz, the quick
-# evaluations (GPU, Newton) as $OUT/<stage>.json.
+# State between calls lives in $RUNS (the tree is sent afresh with every call); each run comes back as
+# $OUT/<task>-<run>.tar.gz, the quick evaluations (GPU, Newton) as $OUT/<stage>.json.
 source scripts/device/setup.sh
 stage=$1; minutes=$2
 
