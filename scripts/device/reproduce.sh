@@ -66,7 +66,7 @@ case $stage in
   thermal)
     # One a1_thermal run per CBF weight in $CBF_WEIGHTS (default: the task's 0.1) and a1_thermal_adaptive
     # with the first weight, started from the baseline (run names w<weight>); SCRATCH=1 adds an a1_thermal
-    # run from random networks with the first weight (s<weight>). All side by side.
+    # run from random networks with the first weight (s<weight>), launched by torchrun. All side by side.
     weights=(${CBF_WEIGHTS:-0.1})
     k_args=(); [ -s "$RUNS/joule_coeff" ] && k_args=(--set "env.thermal.joule_coeff=$(cat "$RUNS/joule_coeff")")
     init=(--init-from resources/policies/a1_baseline/checkpoint.pt)
@@ -79,7 +79,9 @@ case $stage in
       read -r task run <<< "$entry"
       start_args=(); [ "${run:0:1}" = w ] && start_args=("${init[@]}")
       ls "$RUNS/$task/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
-      bash scripts/device/train.sh "$task" "$run" "$minutes" "${k_args[@]}" "${start_args[@]}" \
+      # The run from scratch goes through torchrun with one process (issue 10's single-GPU check).
+      launch=python; [ "${run:0:1}" = s ] && launch="python -m torch.distributed.run --standalone --nproc_per_node=1"
+      LAUNCH=$launch bash scripts/device/train.sh "$task" "$run" "$minutes" "${k_args[@]}" "${start_args[@]}" \
         --set "rewards.motor_temperature_cbf.weight=${run:1}" &
     done
     wait
