@@ -4,6 +4,9 @@ One control step (50 Hz): actions -> joint targets -> 4 PD substeps in the simul
 accumulates each joint's RMS torque) -> one step of the thermal network fed by the RMS torques ->
 terminations and reward terms -> resets of the envs that are done -> observations.
 
+The resets are masked: every step runs them with the (N,) bool mask of the done envs, which may select
+none, so that the step never waits for the GPU to say how many envs are done (no host sync).
+
 Observation groups:
 
 - ``policy`` (N, 6 * 57): the last 6 proprioceptive frames o_t, newest first (paper eq. 5);
@@ -24,6 +27,7 @@ from tensordict import TensorDict
 
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.randomisation import RandomisationManager
+from legged_thermal.masks import assign_rows, masked_mean
 from legged_thermal.rewards import RewardManager, StepData
 from legged_thermal.sim.a1_sim import A1Sim, quat_rotate_inverse
 from legged_thermal.thermal import ThermalNetwork, load_thermal_params
@@ -96,7 +100,8 @@ class A1ThermalEnv(VecEnv):
         self.generator.manual_seed(cfg.seed)
 
         n, dev = self.num_envs, self.device
-        self.all_env_ids = torch.arange(n, device=dev)
+        self.all_envs = torch.ones(n, dtype=torch.bool, device=dev)
+        """(N,) bool mask selecting every env."""
         self.default_joint_pos = self.sim.default_joint_pos.to(dev)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.common_step_counter = 0
@@ -124,8 +129,9 @@ class A1ThermalEnv(VecEnv):
         c = env_cfg.commands  # on the device once: a host-to-device copy each step would stall the GPU
         self._command_ranges = torch.tensor([c.lin_vel_x, c.lin_vel_y, c.ang_vel_yaw], device=dev)
         self._update_curriculum()
-        self.randomisation.apply("startup", self, self.all_env_ids)
-        self.reset_envs(self.all_env_ids)
+        self._episode_length_s = torch.zeros((), device=dev)
+        self.randomisation.apply("startup", self, self.all_envs)
+        self.reset_envs(self.all_envs)
         frame = self._frame()
         self.history[:] = frame.unsqueeze(1)
         self.critic_obs = self._critic(frame)
@@ -165,46 +171,46 @@ class A1ThermalEnv(VecEnv):
         critic_pre_reset = self._critic(frame)
         dones = terminated | time_outs
         log = self._step_log(data)
-        env_ids = dones.nonzero(as_tuple=False).flatten()
-        if len(env_ids) > 0:
-            log.update(self.reset_envs(env_ids))
-            frame = torch.where(dones.unsqueeze(1), self._frame(), frame)
-        self.history = torch.roll(self.history, 1, dims=1)
-        self.history[:, 0] = frame
-        if len(env_ids) > 0:
-            self.history[env_ids] = frame[env_ids].unsqueeze(1)
+        log.update(self.reset_envs(dones))
+        frame = torch.where(dones.unsqueeze(1), self._frame(), frame)
+        newest = frame.unsqueeze(1)
+        # Newest frame first; a new episode's history is its first frame throughout.
+        self.history = torch.where(
+            dones.view(-1, 1, 1), newest, torch.cat([newest, self.history[:, :-1]], dim=1)
+        )
         self.critic_obs = self._critic(frame)
         self.extras = {"time_outs": time_outs, "log": log, "critic_pre_reset": critic_pre_reset}
         return self.get_observations(), rewards, dones, self.extras
 
     # ------------------------------------------------------------------------------------------ resets
 
-    def reset_envs(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Start new episodes for ``env_ids``; returns episode statistics for logging."""
-        log = self.reward_manager.reset(env_ids, self.cfg.env.episode_length_s)
-        log["episode/length_s"] = self.episode_length_buf[env_ids].float().mean() * self.dt
-        self.reset_joint_pos[env_ids] = self.default_joint_pos
-        self.reset_motor_temperature[env_ids] = self.cfg.env.thermal.initial_temperature
-        self.reset_ambient[env_ids] = self.cfg.env.thermal.ambient
-        self.randomisation.apply("reset", self, env_ids)
+    def reset_envs(self, env_mask: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Start new episodes for the envs in ``env_mask`` (N,) bool, which may select none; returns episode
+        statistics for logging (see :meth:`RewardManager.reset`). Runs without a host sync."""
+        env_cfg = self.cfg.env
+        log = self.reward_manager.reset(env_mask, env_cfg.episode_length_s)
+        length_s = self.episode_length_buf.float() * self.dt
+        self._episode_length_s = masked_mean(length_s, env_mask, self._episode_length_s)
+        log["episode/length_s"] = self._episode_length_s
+        assign_rows(self.reset_joint_pos, env_mask, self.default_joint_pos)
+        self.reset_motor_temperature.masked_fill_(env_mask.unsqueeze(1), env_cfg.thermal.initial_temperature)
+        self.reset_ambient.masked_fill_(env_mask, env_cfg.thermal.ambient)
+        self.randomisation.apply("reset", self, env_mask)
         log.update(self.randomisation.log())  # the samples change only at resets and intervals
         log["randomisation/curriculum"] = torch.tensor(self.randomisation.scale)
         lo, hi = self.sim.joint_limits[:, 0], self.sim.joint_limits[:, 1]
-        joint_pos = torch.clamp(self.reset_joint_pos[env_ids], lo, hi)
+        joint_pos = torch.clamp(self.reset_joint_pos, lo, hi)
         joint_vel = torch.zeros_like(joint_pos)
-        self.sim.reset_envs(env_ids, joint_pos, joint_vel)
-        self.thermal.reset(env_ids, self.reset_motor_temperature[env_ids], self.reset_ambient[env_ids])
-        self.reported_temperature[env_ids] = self.reset_motor_temperature[env_ids]
-        self.episode_length_buf[env_ids] = 0
-        self.actions[env_ids] = 0.0
-        self.prev_actions[env_ids] = 0.0
-        self.prev_prev_actions[env_ids] = 0.0
-        self.last_joint_vel[env_ids] = joint_vel
-        self.foot_air_time[env_ids] = 0.0
-        self.last_foot_contact[env_ids] = False
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        mask[env_ids] = True
-        self._resample_commands(mask)
+        self.sim.reset_envs(env_mask, joint_pos, joint_vel)
+        self.thermal.reset(env_mask, self.reset_motor_temperature, self.reset_ambient)
+        assign_rows(self.reported_temperature, env_mask, self.reset_motor_temperature)
+        self.episode_length_buf.masked_fill_(env_mask, 0)
+        per_env = env_mask.unsqueeze(1)
+        for buffer in (self.actions, self.prev_actions, self.prev_prev_actions, self.foot_air_time):
+            buffer.masked_fill_(per_env, 0.0)
+        assign_rows(self.last_joint_vel, env_mask, joint_vel)
+        self.last_foot_contact.masked_fill_(per_env, False)
+        self._resample_commands(env_mask)
         return log
 
     def _update_curriculum(self) -> None:

@@ -6,9 +6,11 @@ A term has a frozen ``Params`` dataclass with its range and its ``mode``:
 - ``reset``: sampled for the envs being reset, before their new episode starts,
 - ``interval``: sampled for every env at startup and then each ``interval_s`` seconds.
 
-``__call__(env, env_ids)`` samples with the term's own seeded generator, writes the values where they
-act (simulator hooks, the thermal reset state, the env's reset joint state) and returns what it sampled,
-so that the manager can log it.
+``__call__(env, env_mask)`` samples for every env with the term's own seeded generator, writes the
+values of the envs in the mask (N,) bool where they act (simulator hooks, the thermal reset state, the
+env's reset joint state) and returns what it sampled, so that the manager can log it. Sampling for all
+envs and masking, rather than sampling for the indices of the reset envs, keeps resets free of host
+syncs (see :mod:`legged_thermal.masks`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 
 import torch
 
+from legged_thermal.masks import assign_rows, masked_mean
 from legged_thermal.registry import Registry
 
 if TYPE_CHECKING:
@@ -76,8 +79,8 @@ class RandomisationTerm:
         u = torch.rand((n, *self.shape), generator=self.generator, device=device)
         return lo + (hi - lo) * u
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        """Sample for ``env_ids``, apply, and return the samples."""
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        """Sample for every env, apply to the envs in ``env_mask`` (N,) bool, and return the samples."""
         raise NotImplementedError
 
 
@@ -98,10 +101,10 @@ class PayloadMass(RandomisationTerm):
 
     Params = PayloadMassParams
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        mass = self.sample(len(env_ids), env.device)
-        env.payload_mass[env_ids] = mass
-        env.sim.set_payload(env_ids, env.payload_mass[env_ids], env.com_offset[env_ids])
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        mass = self.sample(env.num_envs, env.device)
+        assign_rows(env.payload_mass, env_mask, mass)
+        env.sim.set_payload(env_mask, env.payload_mass, env.com_offset)
         return mass
 
 
@@ -120,10 +123,10 @@ class ComDisplacement(RandomisationTerm):
     Params = ComDisplacementParams
     shape = (3,)
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        offset = self.sample(len(env_ids), env.device)
-        env.com_offset[env_ids] = offset
-        env.sim.set_payload(env_ids, env.payload_mass[env_ids], env.com_offset[env_ids])
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        offset = self.sample(env.num_envs, env.device)
+        assign_rows(env.com_offset, env_mask, offset)
+        env.sim.set_payload(env_mask, env.payload_mass, env.com_offset)
         return offset
 
 
@@ -141,10 +144,10 @@ class ExternalForce(RandomisationTerm):
     Params = ExternalForceParams
     shape = (3,)
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        force = self.sample(len(env_ids), env.device)
-        env.external_force[env_ids] = force
-        env.sim.set_external_force(env_ids, force)
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        force = self.sample(env.num_envs, env.device)
+        assign_rows(env.external_force, env_mask, force)
+        env.sim.set_external_force(env_mask, force)
         return force
 
 
@@ -162,9 +165,9 @@ class GroundFriction(RandomisationTerm):
 
     Params = GroundFrictionParams
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        mu = self.sample(len(env_ids), env.device)
-        env.sim.set_friction(env_ids, mu)
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        mu = self.sample(env.num_envs, env.device)
+        env.sim.set_friction(env_mask, mu)
         return mu
 
 
@@ -182,9 +185,9 @@ class InitialJointPositions(RandomisationTerm):
     Params = InitialJointPositionsParams
     shape = (12,)
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        scale = self.sample(len(env_ids), env.device)
-        env.reset_joint_pos[env_ids] = env.sim.default_joint_pos * scale
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        scale = self.sample(env.num_envs, env.device)
+        assign_rows(env.reset_joint_pos, env_mask, env.sim.default_joint_pos * scale)
         return scale
 
 
@@ -201,12 +204,12 @@ class SystemDelay(RandomisationTerm):
 
     Params = SystemDelayParams
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
         lo, hi = self.current_range
         steps = torch.randint(
-            round(lo), round(hi) + 1, (len(env_ids),), generator=self.generator, device=env.device
+            round(lo), round(hi) + 1, (env.num_envs,), generator=self.generator, device=env.device
         )
-        env.sim.set_action_delay(env_ids, steps)
+        env.sim.set_action_delay(env_mask, steps)
         return steps.float()
 
 
@@ -224,9 +227,9 @@ class MotorStrength(RandomisationTerm):
     Params = MotorStrengthParams
     shape = (12,)
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        scale = self.sample(len(env_ids), env.device)
-        env.sim.set_motor_strength(env_ids, scale)
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        scale = self.sample(env.num_envs, env.device)
+        env.sim.set_motor_strength(env_mask, scale)
         return scale
 
 
@@ -244,9 +247,9 @@ class InitialMotorTemperature(RandomisationTerm):
     Params = InitialMotorTemperatureParams
     shape = (12,)
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        temperature = self.sample(len(env_ids), env.device)
-        env.reset_motor_temperature[env_ids] = temperature
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        temperature = self.sample(env.num_envs, env.device)
+        assign_rows(env.reset_motor_temperature, env_mask, temperature)
         return temperature
 
 
@@ -262,9 +265,9 @@ class AmbientTemperature(RandomisationTerm):
 
     Params = AmbientTemperatureParams
 
-    def __call__(self, env: A1ThermalEnv, env_ids: torch.Tensor) -> torch.Tensor:
-        ambient = self.sample(len(env_ids), env.device)
-        env.reset_ambient[env_ids] = ambient
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        ambient = self.sample(env.num_envs, env.device)
+        assign_rows(env.reset_ambient, env_mask, ambient)
         return ambient
 
 
@@ -286,6 +289,8 @@ class RandomisationManager:
         ]
         self.time_since_interval = {t.name: 0.0 for t in self.terms if t.params.mode == "interval"}
         self.last_samples: dict[str, torch.Tensor] = {}
+        """Each term's latest samples (N, *shape), drawn for every env; only the masked envs took them."""
+        self._means: dict[str, torch.Tensor] = {}
         self.scale = 1.0
 
     def set_curriculum(self, scale: float) -> None:
@@ -294,26 +299,48 @@ class RandomisationManager:
         for term in self.terms:
             term.scale = self.scale
 
-    def apply(self, mode: Mode, env: A1ThermalEnv, env_ids: torch.Tensor) -> None:
-        """Run every term of ``mode`` for ``env_ids``; ``startup`` also runs the interval-mode terms, so that
-        they hold a sampled value from the start rather than the nominal one until their first interval."""
-        for term in self.terms:
-            if term.params.mode == mode or (mode == "startup" and term.params.mode == "interval"):
-                self.last_samples[term.name] = term(env, env_ids)
+    def apply(self, mode: Mode, env: A1ThermalEnv, env_mask: torch.Tensor) -> None:
+        """Run every term of ``mode`` for the envs in ``env_mask`` (N,) bool; ``startup`` also runs the
+        interval-mode terms, so that they hold a sampled value from the start rather than the nominal one
+        until their first interval."""
+        due = [
+            t
+            for t in self.terms
+            if t.params.mode == mode or (mode == "startup" and t.params.mode == "interval")
+        ]
+        self._run(due, env, env_mask)
 
     def step(self, env: A1ThermalEnv) -> None:
         """Advance the interval clocks by one control step and run the terms that are due."""
+        due = []
         for term in self.terms:
             if term.name not in self.time_since_interval:
                 continue
             self.time_since_interval[term.name] += self.dt
             if self.time_since_interval[term.name] >= term.params.interval_s:
                 self.time_since_interval[term.name] = 0.0
-                self.last_samples[term.name] = term(env, env.all_env_ids)
+                due.append(term)
+        self._run(due, env, env.all_envs)
+
+    def _run(self, terms: list[RandomisationTerm], env: A1ThermalEnv, env_mask: torch.Tensor) -> None:
+        """Run ``terms`` and keep the mean of what took effect, one reduction for all of them."""
+        if not terms:
+            return
+        per_env = []
+        for term in terms:
+            samples = term(env, env_mask)
+            self.last_samples[term.name] = samples
+            per_env.append(samples.float().reshape(env.num_envs, -1).mean(dim=1))
+        zero = torch.zeros((), device=env_mask.device)
+        previous = torch.stack([self._means.get(term.name, zero) for term in terms])
+        means = masked_mean(torch.stack(per_env, dim=1), env_mask, previous)
+        self._means.update(zip([term.name for term in terms], means, strict=True))
 
     def log(self) -> dict[str, torch.Tensor]:
-        """Mean of the latest samples of each term, e.g. ``randomisation/payload_mass``."""
-        return {f"randomisation/{name}": s.float().mean() for name, s in self.last_samples.items()}
+        """Mean of each term's latest samples that took effect, e.g. ``randomisation/payload_mass``: over
+        the envs of its last call that selected any (a reset-mode term runs every step, for the envs
+        reset in that step, if any)."""
+        return {f"randomisation/{name}": mean for name, mean in self._means.items()}
 
     def table(self) -> str:
         """A printable table of the enabled terms: key, mode and range."""

@@ -41,12 +41,14 @@ NUM_SLOTS = 9
 """Ground-contact force rows per robot: 4 feet, trunk, 4 thighs."""
 
 
-def _ids(env_ids: torch.Tensor) -> np.ndarray:
-    return env_ids.detach().cpu().numpy().astype(np.int64).reshape(-1)
+def _ids(env_mask: torch.Tensor) -> np.ndarray:
+    """Indices of the robots in ``env_mask`` (N,) bool (a CPU tensor: no device to wait for)."""
+    return np.flatnonzero(env_mask.detach().cpu().numpy())
 
 
-def _rows(x: torch.Tensor, count: int, width: int) -> np.ndarray:
-    return x.detach().cpu().double().numpy().reshape(count, width)
+def _rows(x: torch.Tensor, ids: np.ndarray, width: int) -> np.ndarray:
+    """Rows ``ids`` of ``x`` (N, width) as float64 numpy."""
+    return x.detach().cpu().double().numpy().reshape(-1, width)[ids]
 
 
 class MujocoA1Sim(ContactFlags):
@@ -180,7 +182,9 @@ class MujocoA1Sim(ContactFlags):
         self._body_quat_w, self.body_quat_w = buffer(nb - 1, 4)
         self._external_force, self._external_force_t = buffer(3)
 
-        self.reset_envs(torch.arange(n), self.default_joint_pos.expand(n, -1), torch.zeros(n, 12))
+        self.reset_envs(
+            torch.ones(n, dtype=torch.bool), self.default_joint_pos.expand(n, -1), torch.zeros(n, 12)
+        )
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -316,7 +320,7 @@ class MujocoA1Sim(ContactFlags):
 
     def reset_envs(
         self,
-        env_ids: torch.Tensor,
+        env_mask: torch.Tensor,
         joint_pos: torch.Tensor,
         joint_vel: torch.Tensor,
         base_pos: torch.Tensor | None = None,
@@ -324,22 +328,23 @@ class MujocoA1Sim(ContactFlags):
         base_lin_vel: torch.Tensor | None = None,
         base_ang_vel: torch.Tensor | None = None,
     ) -> None:
-        """Set the state of some robots; the others are untouched (arguments as :meth:`A1Sim.reset_envs`).
+        """Set the state of the robots in ``env_mask`` (N,) bool; the others are untouched (arguments as
+        :meth:`A1Sim.reset_envs`: N rows each, of which those of the reset robots are read).
 
         ``joint_pos`` also fills the action-delay history of these robots.
         """
-        ids = _ids(env_ids)
+        ids = _ids(env_mask)
         count = ids.shape[0]
         if count == 0:
             return
 
         def rows(x: torch.Tensor | None, width: int, default: list[float]) -> np.ndarray:
-            return np.tile(np.array(default), (count, 1)) if x is None else _rows(x, count, width)
+            return np.tile(np.array(default), (count, 1)) if x is None else _rows(x, ids, width)
 
         quat_xyzw = rows(base_quat, 4, [0.0, 0.0, 0.0, 1.0])
         quat_xyzw = quat_xyzw / np.linalg.norm(quat_xyzw, axis=1, keepdims=True)
         pos = rows(base_pos, 3, [0.0, 0.0, self.cfg.base_init_height])
-        jp, jv = _rows(joint_pos, count, 12), _rows(joint_vel, count, 12)
+        jp, jv = _rows(joint_pos, ids, 12), _rows(joint_vel, ids, 12)
         lin = rows(base_lin_vel, 3, [0.0, 0.0, 0.0])
         ang = rows(base_ang_vel, 3, [0.0, 0.0, 0.0])
         rot = np.zeros(9)
@@ -361,20 +366,20 @@ class MujocoA1Sim(ContactFlags):
         self._slot_force[ids] = 0.0
         self._read_state(ids)
 
-    def set_payload(self, env_ids: torch.Tensor, mass_kg: torch.Tensor, com_offset_m: torch.Tensor) -> None:
-        """Trunk payload of some robots, with the semantics of :meth:`A1Sim.set_payload`.
+    def set_payload(self, env_mask: torch.Tensor, mass_kg: torch.Tensor, com_offset_m: torch.Tensor) -> None:
+        """Trunk payload of the robots in ``env_mask``, with the semantics of :meth:`A1Sim.set_payload`.
 
         Args:
-            env_ids: (n,) robot indices.
-            mass_kg: (n,) payload mass [kg], >= 0.
-            com_offset_m: (n, 3) CoM displacement [m], trunk frame.
+            env_mask: (N,) bool, the robots to change.
+            mass_kg: (N,) payload mass [kg], >= 0.
+            com_offset_m: (N, 3) CoM displacement [m], trunk frame.
         """
-        ids = _ids(env_ids)
+        ids = _ids(env_mask)
         if ids.shape[0] == 0:
             return
         nominal_mass, nominal_com = self._nominal
-        masses = nominal_mass + _rows(mass_kg, ids.shape[0], 1)[:, 0]
-        offsets = _rows(com_offset_m, ids.shape[0], 3)
+        masses = nominal_mass + _rows(mass_kg, ids, 1)[:, 0]
+        offsets = _rows(com_offset_m, ids, 3)
         for k, i in enumerate(ids):
             m, d = self._pairs[i]
             m.body_mass[self._trunk] = masses[k]
@@ -387,31 +392,32 @@ class MujocoA1Sim(ContactFlags):
             self._total_mass[i] = float(m.body_mass.sum())
         self._read_state(ids)
 
-    def set_friction(self, env_ids: torch.Tensor, mu: torch.Tensor) -> None:
-        """Sliding friction of the robot colliders [-] (they have priority over the ground), (n,)."""
-        ids = _ids(env_ids)
-        values = _rows(mu, ids.shape[0], 1)[:, 0]
+    def set_friction(self, env_mask: torch.Tensor, mu: torch.Tensor) -> None:
+        """Sliding friction of the robot colliders [-] (they have priority over the ground), (N,)."""
+        ids = _ids(env_mask)
+        values = _rows(mu, ids, 1)[:, 0]
         for k, i in enumerate(ids):
             self.models[i].geom_friction[self._colliders, 0] = values[k]
 
-    def set_external_force(self, env_ids: torch.Tensor, force_w: torch.Tensor) -> None:
-        """Persistent force at the trunk CoM [N], world frame, (n, 3)."""
-        ids = _ids(env_ids)
-        forces = _rows(force_w, ids.shape[0], 3)
+    def set_external_force(self, env_mask: torch.Tensor, force_w: torch.Tensor) -> None:
+        """Persistent force at the trunk CoM [N], world frame, (N, 3)."""
+        ids = _ids(env_mask)
+        forces = _rows(force_w, ids, 3)
         for k, i in enumerate(ids):
             self.datas[i].xfrc_applied[self._trunk, :3] = forces[k]
             self.datas[i].xfrc_applied[self._trunk, 3:] = 0.0
         self._external_force[ids] = forces
 
-    def set_motor_strength(self, env_ids: torch.Tensor, scale: torch.Tensor) -> None:
-        """PD torque multipliers (before the clip), (n, 12)."""
-        ids = _ids(env_ids)
-        self._strength[ids] = _rows(scale, ids.shape[0], 12)
+    def set_motor_strength(self, env_mask: torch.Tensor, scale: torch.Tensor) -> None:
+        """PD torque multipliers (before the clip), (N, 12)."""
+        ids = _ids(env_mask)
+        self._strength[ids] = _rows(scale, ids, 12)
 
-    def set_action_delay(self, env_ids: torch.Tensor, steps: torch.Tensor) -> None:
-        """Delay the joint targets of some robots by 0..3 control steps, as :meth:`A1Sim.set_action_delay`."""
-        ids = _ids(env_ids)
-        steps_np = steps.detach().cpu().numpy().astype(np.int64).reshape(-1)
+    def set_action_delay(self, env_mask: torch.Tensor, steps: torch.Tensor) -> None:
+        """Delay the joint targets of the robots in ``env_mask`` by 0..3 control steps, as
+        :meth:`A1Sim.set_action_delay`, (N,)."""
+        ids = _ids(env_mask)
+        steps_np = steps.detach().cpu().numpy().astype(np.int64).reshape(-1)[ids]
         self._delay[ids] = np.clip(steps_np, 0, DELAY_SLOTS - 1)
 
     @property

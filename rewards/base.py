@@ -84,8 +84,9 @@ class RewardTerm:
         """The unweighted term per env, (N,)."""
         raise NotImplementedError
 
-    def reset(self, env_ids: torch.Tensor) -> None:
-        """Forget per-env state of the envs ``env_ids`` (most terms have none)."""
+    def reset(self, env_mask: torch.Tensor) -> None:
+        """Forget per-env state of the envs in ``env_mask`` (N,) bool, without a host sync (most terms
+        have none)."""
 
 
 REWARD_TERMS: Registry[type[RewardTerm]] = Registry("reward term")

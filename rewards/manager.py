@@ -6,6 +6,7 @@ from collections.abc import Mapping
 
 import torch
 
+from legged_thermal.masks import masked_mean
 from legged_thermal.rewards.base import REWARD_TERMS, RewardParams, RewardTerm, StepData
 
 
@@ -47,6 +48,7 @@ class RewardManager:
         )
         self._values = torch.zeros(len(self.names), num_envs, device=device)
         self._sums = torch.zeros(len(self.names), num_envs, device=device)
+        self._episode_means = torch.zeros(len(self.names), device=device)
 
     @property
     def last_values(self) -> dict[str, torch.Tensor]:
@@ -75,12 +77,18 @@ class RewardManager:
         means = self._values.mean(dim=1)
         return {f"reward/{name}": means[i] for i, name in enumerate(self.names)}
 
-    def reset(self, env_ids: torch.Tensor, episode_length_s: float) -> dict[str, torch.Tensor]:
-        """Zero the sums of ``env_ids`` and return their means per second of episode, for logging."""
-        means = self._sums[:, env_ids].mean(dim=1) / episode_length_s
-        self._sums[:, env_ids] = 0.0
+    def reset(self, env_mask: torch.Tensor, episode_length_s: float) -> dict[str, torch.Tensor]:
+        """Zero the sums of the envs in ``env_mask`` (N,) bool and return their means per second of
+        episode, for logging.
+
+        Without a host sync: in a step in which no env is reset, the means are those of the last step in
+        which some were (0 before the first), never the NaN of an empty mean.
+        """
+        self._episode_means = masked_mean(self._sums.T, env_mask, self._episode_means)
+        self._sums.masked_fill_(env_mask, 0.0)
         for term in self.terms.values():
-            term.reset(env_ids)
+            term.reset(env_mask)
+        means = self._episode_means / episode_length_s
         return {f"episode_reward/{name}": means[i] for i, name in enumerate(self.names)}
 
     def table(self) -> str:

@@ -89,14 +89,14 @@ def test_partial_reset_leaves_other_envs(env) -> None:
     env.step(torch.zeros(NUM_ENVS, 12))
     before_pos = env.sim.joint_pos.clone()
     before_T = env.thermal.motor_temperature.clone()
-    env.reset_envs(torch.tensor([1]))
+    env.reset_envs(torch.tensor([False, True, False, False]))
     assert env.episode_length_buf[1] == 0
     assert torch.equal(env.sim.joint_pos[[0, 2, 3]], before_pos[[0, 2, 3]])
     assert torch.equal(env.thermal.motor_temperature[[0, 2, 3]], before_T[[0, 2, 3]])
 
 
 def test_randomisation_samples_in_range_and_reaches_its_target(env) -> None:
-    ids = torch.arange(NUM_ENVS)
+    ids = env.all_envs
     env.randomisation.apply("reset", env, ids)
     env.randomisation.apply("startup", env, ids)
     samples = env.randomisation.last_samples
@@ -123,7 +123,7 @@ def test_every_task_creates_resets_and_steps(task: str) -> None:
 
 
 def test_randomisation_curriculum_grows_ranges_from_nominal(env) -> None:
-    ids = torch.arange(NUM_ENVS)
+    ids = env.all_envs
     try:
         env.randomisation.set_curriculum(0.0)
         env.randomisation.apply("reset", env, ids)
@@ -154,7 +154,7 @@ def test_air_time_is_reported_at_touchdown(env) -> None:
 
 def test_randomisation_reaches_the_simulator(env) -> None:
     """Payload, external force and delay samples are the values in the simulator afterwards."""
-    ids = torch.arange(NUM_ENVS)
+    ids = env.all_envs
     nominal_mass = env.sim.total_mass - env.payload_mass
     env.randomisation.apply("startup", env, ids)
     env.randomisation.apply("reset", env, ids)
@@ -178,3 +178,130 @@ def test_interval_terms_sample_at_startup_and_on_their_period() -> None:
     for _ in range(round(0.1 / env.dt)):
         env.step(torch.zeros(NUM_ENVS, 12))
     assert not torch.equal(env.payload_mass, first)  # resampled for every env after interval_s
+
+
+def state_rows(env) -> dict[str, torch.Tensor]:
+    """Every per-env buffer a reset writes, leading dimension N, cloned."""
+    sim, thermal = env.sim, env.thermal
+    return {
+        name: value.clone()
+        for name, value in {
+            "joint_q": sim._jq,
+            "joint_qd": sim._jqd,
+            "body_pos_w": sim.body_pos_w,
+            "foot_pos_w": sim.foot_pos_w,
+            "base_lin_vel_b": sim.base_lin_vel_b,
+            "projected_gravity_b": sim.projected_gravity_b,
+            "torque_rms": sim.torque_rms,
+            "target_history": sim._history_t.transpose(0, 1),
+            "motor_strength": sim._strength_t,
+            "action_delay": sim._delay_t,
+            "external_force_w": sim.external_force_w,
+            "temperature": thermal.temperature,
+            "dTdt": thermal.dTdt,
+            "reported_temperature": env.reported_temperature,
+            "episode_length": env.episode_length_buf,
+            "commands": env.commands,
+            "actions": env.actions,
+            "prev_actions": env.prev_actions,
+            "foot_air_time": env.foot_air_time,
+            "last_foot_contact": env.last_foot_contact,
+            "reset_joint_pos": env.reset_joint_pos,
+            "reward_sums": env.reward_manager._sums.T,
+        }.items()
+    }
+
+
+def test_masked_reset_equals_resetting_every_env_in_its_rows_and_leaves_the_others() -> None:
+    """Two twin envs (same seed, same steps): a reset of a random mask in one writes, in the masked rows,
+    exactly what a reset of every env writes in the other (the terms sample for every env either way),
+    and leaves the other rows bit-identical."""
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+    twins = [A1ThermalEnv(task_config("a1_thermal"), device="cpu") for _ in range(2)]
+    actions = torch.randn(6, NUM_ENVS, 12, generator=torch.Generator().manual_seed(5))
+    for twin in twins:
+        for step_actions in actions:
+            twin.step(step_actions)
+    partial, full = twins
+    mask = torch.rand(NUM_ENVS, generator=torch.Generator().manual_seed(6)) < 0.5
+    mask[:2] = torch.tensor([True, False])  # at least one env reset and one kept
+    before = state_rows(partial)
+    partial.reset_envs(mask)
+    full.reset_envs(full.all_envs)
+    after, reference = state_rows(partial), state_rows(full)
+    for name, value in after.items():
+        assert torch.equal(value[mask], reference[name][mask]), name
+        assert torch.equal(value[~mask], before[name][~mask]), name
+    assert torch.all(after["episode_length"][mask] == 0) and torch.all(after["actions"][mask] == 0.0)
+
+
+def test_step_without_and_with_every_env_done() -> None:
+    """No env done: the episode log repeats the last values (finite, no empty-mean NaN); every env done:
+    all reset in the same step, each history filled with its first frame."""
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+    env = A1ThermalEnv(task_config("a1_thermal"), device="cpu")
+    env.episode_length_buf[:] = 3
+    _, _, dones, extras = env.step(torch.zeros(NUM_ENVS, 12))
+    assert not dones.any()
+    log = extras["log"]
+    assert all(torch.isfinite(value).all() for value in log.values())
+    assert float(log["episode/length_s"]) == 0.0  # the construction's reset: nothing ended yet
+    assert torch.all(env.episode_length_buf == 4)
+
+    env.episode_length_buf[:] = env.max_episode_length - 1
+    sums = env.reward_manager._sums.clone()
+    obs, _, dones, extras = env.step(torch.zeros(NUM_ENVS, 12))
+    assert dones.all() and extras["time_outs"].all()
+    log = extras["log"]
+    assert float(log["episode/length_s"]) == pytest.approx(env.max_episode_length * env.dt)
+    last = env.reward_manager.last_values
+    for i, name in enumerate(env.reward_manager.names):
+        expected = (sums[i] + last[name]).mean() / env.cfg.env.episode_length_s
+        assert float(log[f"episode_reward/{name}"]) == pytest.approx(float(expected), rel=1e-5), name
+    assert torch.all(env.episode_length_buf == 0) and torch.all(env.reward_manager._sums == 0.0)
+    history = obs["policy"].view(NUM_ENVS, -1, 57)
+    assert torch.equal(history, history[:, :1].expand_as(history))
+    assert torch.equal(obs["critic"][:, :57], history[:, 0])
+    assert not torch.equal(extras["critic_pre_reset"], obs["critic"])  # the pre-reset state is kept
+
+
+@pytest.mark.parametrize("backend", ["newton", "mujoco"])
+def test_step_makes_no_host_sync(backend: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No tensor-to-host read (``nonzero``, ``item``, ``bool(t)`` ...) in a step, resets included: on a
+    GPU each would wait for the device. The Newton backend also copies no Warp array to the host."""
+    import warp as wp
+
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+    cfg = task_config("a1_thermal", 'randomisation.payload_mass.mode="reset"')
+    env = A1ThermalEnv(cfg, device="cpu", backend=backend)
+    env.episode_length_buf[:2] = env.max_episode_length - 2  # envs 0 and 1 time out in the second step
+    env.step(torch.zeros(NUM_ENVS, 12))  # first-call work (lazy buffers) outside the check
+
+    def host_sync(*args, **kwargs):
+        raise AssertionError("host sync in env.step")
+
+    def without_mask_indexing(index_op):
+        def checked(tensor, index, *value):
+            items = index if isinstance(index, tuple) else (index,)
+            if any(isinstance(i, torch.Tensor) and i.dtype == torch.bool for i in items):
+                raise AssertionError("boolean-mask indexing (a host sync) in env.step")
+            return index_op(tensor, index, *value)
+
+        return checked
+
+    reads = ["nonzero", "item", "tolist", "__bool__", "__int__", "__float__", "masked_select"]
+    if backend == "newton":  # the MuJoCo (C) backend reads its CPU tensors into numpy by design
+        reads += ["cpu", "numpy"]
+        monkeypatch.setattr(wp.array, "numpy", host_sync)
+    for name in reads:
+        monkeypatch.setattr(torch.Tensor, name, host_sync)
+    for name in ("__getitem__", "__setitem__"):
+        monkeypatch.setattr(torch.Tensor, name, without_mask_indexing(getattr(torch.Tensor, name)))
+    monkeypatch.setattr(torch, "nonzero", host_sync)
+    _, _, dones, _ = env.step(torch.zeros(NUM_ENVS, 12))
+    monkeypatch.undo()
+    assert dones.tolist() == [True, True, False, False]
+    assert env.episode_length_buf.tolist() == [0, 0, 2, 2]

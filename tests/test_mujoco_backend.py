@@ -15,6 +15,13 @@ JOINT_TOL = 1e-3  # [rad] (measured on CPU: 5e-7)
 POS_TOL = 1e-3  # [m] (measured on CPU: 6e-8)
 
 
+def envs(*ids: int, n: int) -> torch.Tensor:
+    """The (n,) bool mask of the envs ``ids``."""
+    mask = torch.zeros(n, dtype=torch.bool)
+    mask[list(ids)] = True
+    return mask
+
+
 def open_loop_targets(default: torch.Tensor, step: int) -> torch.Tensor:
     """0.5 s holding the default pose, then 0.5 s of 1 Hz sinusoids (legs in phase, hips out of phase)."""
     t = step * CFG.control_dt
@@ -51,7 +58,7 @@ def test_same_interface(backends: tuple[A1Sim, MujocoA1Sim]) -> None:
 
 def test_open_loop_trajectories_agree(backends: tuple[A1Sim, MujocoA1Sim]) -> None:
     newton_sim, mujoco_sim = backends
-    ids = torch.zeros(1, dtype=torch.long)
+    ids = torch.ones(1, dtype=torch.bool)
     for sim in backends:
         sim.reset_envs(ids, sim.default_joint_pos[None], torch.zeros(1, 12), torch.tensor([[0.0, 0.0, 0.32]]))
     origin = newton_sim.env_origins
@@ -74,7 +81,7 @@ def test_open_loop_trajectories_agree(backends: tuple[A1Sim, MujocoA1Sim]) -> No
 
 def test_payload_friction_force_hooks(backends: tuple[A1Sim, MujocoA1Sim]) -> None:
     _, sim = backends
-    ids = torch.zeros(1, dtype=torch.long)
+    ids = torch.ones(1, dtype=torch.bool)
     sim.reset_envs(ids, sim.default_joint_pos[None], torch.zeros(1, 12))
     sim.set_payload(ids, torch.tensor([3.0]), torch.zeros(1, 3))
     assert torch.allclose(sim.total_mass, torch.tensor([15.453]), atol=1e-4)
@@ -121,7 +128,7 @@ def test_batch_matches_single_env_runs() -> None:
     base_vel = torch.tensor([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.2, -0.1]])
 
     def configure(sim: MujocoA1Sim, k: torch.Tensor) -> None:
-        e = torch.arange(len(k))
+        e = torch.ones(len(k), dtype=torch.bool)
         sim.set_payload(e, payload[k], com[k])
         sim.set_friction(e, mu[k])
         sim.set_external_force(e, force[k])
@@ -155,12 +162,14 @@ def test_partial_reset_leaves_other_envs_untouched() -> None:
         sim.step(target)
     before = {name: getattr(sim, name).clone() for name in STATE}
     datas = [(d.qpos.copy(), d.qvel.copy()) for d in sim.datas]
-    joint_pos = sim.default_joint_pos[None] + 0.1
-    sim.reset_envs(torch.tensor([1]), joint_pos, torch.zeros(1, 12), torch.tensor([[0.0, 0.0, 0.4]]))
+    joint_pos = sim.default_joint_pos.expand(n, -1) + 0.1
+    nan = torch.full((n, 3), float("nan"))  # the rows of the envs kept are not read
+    base_pos = torch.where(envs(1, n=n)[:, None], torch.tensor([0.0, 0.0, 0.4]), nan)
+    sim.reset_envs(envs(1, n=n), joint_pos, torch.zeros(n, 12), base_pos)
     for name in STATE:
         now = getattr(sim, name)
         assert torch.equal(now[[0, 2]], before[name][[0, 2]]), name
-    assert torch.allclose(sim.joint_pos[1], joint_pos[0])
+    assert torch.allclose(sim.joint_pos[1], joint_pos[1])
     assert float(sim.base_pos[1, 2]) == pytest.approx(0.4)
     assert float(sim.torque_rms[1].abs().max()) == 0.0
     for k in (0, 2):
@@ -170,7 +179,9 @@ def test_partial_reset_leaves_other_envs_untouched() -> None:
 def test_payload_of_one_env_changes_only_its_torques() -> None:
     n = 3
     sims = MujocoA1Sim(CFG, n), MujocoA1Sim(CFG, n)
-    sims[1].set_payload(torch.tensor([1]), torch.tensor([4.0]), torch.tensor([[0.0, 0.0, 0.03]]))
+    sims[1].set_payload(
+        envs(1, n=n), torch.tensor([0.0, 4.0, 0.0]), torch.tensor([0.0, 0.0, 0.03]).expand(n, 3)
+    )
     assert torch.allclose(sims[1].total_mass - sims[0].total_mass, torch.tensor([0.0, 4.0, 0.0]))
     support = torch.zeros(2, n)
     for step in range(60):
@@ -188,7 +199,7 @@ def test_payload_of_one_env_changes_only_its_torques() -> None:
 def test_action_delay_delays_targets() -> None:
     n = 2
     sims = MujocoA1Sim(CFG, n), MujocoA1Sim(CFG, 1)  # env 1 delayed by 2 steps; reference undelayed
-    sims[0].set_action_delay(torch.tensor([1]), torch.tensor([2]))
+    sims[0].set_action_delay(envs(1, n=n), torch.tensor([0, 2]))
     targets = random_targets(sims[1], 12, 1, seed=4)
     default = sims[1].default_joint_pos[None]
     history = [default, default, *targets]  # reset fills the delay history with the reset pose
@@ -198,5 +209,5 @@ def test_action_delay_delays_targets() -> None:
         assert torch.equal(sims[0].joint_pos[1], sims[1].joint_pos[0]), step
         assert torch.equal(sims[0].torque_rms[1], sims[1].torque_rms[0]), step
     assert not torch.equal(sims[0].joint_pos[0], sims[0].joint_pos[1])  # env 0 is not delayed
-    sims[0].set_action_delay(torch.tensor([0, 1]), torch.tensor([9, -1]))
+    sims[0].set_action_delay(envs(0, 1, n=n), torch.tensor([9, -1]))
     assert sims[0]._delay.tolist() == [3, 0]  # clamped to 0..3 like A1Sim

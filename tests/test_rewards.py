@@ -139,10 +139,20 @@ def test_manager_scales_skips_zero_weights_and_sums_episodes() -> None:
     total = manager.compute(data)
     assert total.tolist() == pytest.approx([-200.0 * 0.02, -1.0 * 0.01 * 0.02])
     manager.compute(data)
-    log = manager.reset(torch.tensor([1]), episode_length_s=1.0)
+    log = manager.reset(torch.tensor([False, True]), episode_length_s=1.0)
     assert log["episode_reward/base_height_l2"].item() == pytest.approx(2 * -0.0002)
     assert manager.episode_sums["base_height_l2"].tolist() == pytest.approx([0.0, 0.0])
     assert manager.episode_sums["termination"].tolist() == pytest.approx([-8.0, 0.0])
+    # A step without resets repeats the last means (no NaN of an empty mean), and leaves the sums.
+    none = manager.reset(torch.tensor([False, False]), episode_length_s=1.0)
+    assert {k: v.item() for k, v in none.items()} == {k: v.item() for k, v in log.items()}
+    assert manager.episode_sums["termination"].tolist() == pytest.approx([-8.0, 0.0])
+    # The mean is over the reset envs only, per second of episode.
+    manager.compute(data)
+    both = manager.reset(torch.tensor([True, True]), episode_length_s=2.0)
+    assert both["episode_reward/termination"].item() == pytest.approx((-12.0 + 0.0) / 2 / 2.0)
+    assert both["episode_reward/base_height_l2"].item() == pytest.approx((0.0 - 0.0002) / 2 / 2.0)
+    assert log["episode_reward/base_height_l2"].item() == pytest.approx(2 * -0.0002)  # not overwritten
     assert "termination" in manager.table()
 
 

@@ -16,18 +16,25 @@ def sim() -> A1Sim:
     return A1Sim(CFG, NUM_ENVS, "cpu", record_substeps=True)
 
 
+def envs(*ids: int, n: int = NUM_ENVS) -> torch.Tensor:
+    """The (n,) bool mask of the envs ``ids``."""
+    mask = torch.zeros(n, dtype=torch.bool)
+    mask[list(ids)] = True
+    return mask
+
+
 def fresh(sim: A1Sim, base_height: float | None = None) -> torch.Tensor:
-    """Undo every randomisation and put all robots in the default pose; returns all env ids."""
-    ids = torch.arange(sim.num_envs)
+    """Undo every randomisation and put all robots in the default pose; returns the all-envs mask."""
     n = sim.num_envs
-    sim.set_payload(ids, torch.zeros(n), torch.zeros(n, 3))
-    sim.set_friction(ids, torch.full((n,), 0.8))
-    sim.set_external_force(ids, torch.zeros(n, 3))
-    sim.set_motor_strength(ids, torch.ones(n, 12))
-    sim.set_action_delay(ids, torch.zeros(n, dtype=torch.int32))
+    every = torch.ones(n, dtype=torch.bool)
+    sim.set_payload(every, torch.zeros(n), torch.zeros(n, 3))
+    sim.set_friction(every, torch.full((n,), 0.8))
+    sim.set_external_force(every, torch.zeros(n, 3))
+    sim.set_motor_strength(every, torch.ones(n, 12))
+    sim.set_action_delay(every, torch.zeros(n, dtype=torch.int32))
     base_pos = None if base_height is None else torch.tensor([[0.0, 0.0, base_height]]).repeat(n, 1)
-    sim.reset_envs(ids, sim.default_joint_pos.expand(n, -1), torch.zeros(n, 12), base_pos=base_pos)
-    return ids
+    sim.reset_envs(every, sim.default_joint_pos.expand(n, -1), torch.zeros(n, 12), base_pos=base_pos)
+    return every
 
 
 def hold(sim: A1Sim, steps: int, targets: torch.Tensor | None = None) -> None:
@@ -75,7 +82,7 @@ def test_standing_holds_height_and_torque_limit(sim: A1Sim) -> None:
 
 
 def test_free_fall_lands_on_feet_and_carries_weight(sim: A1Sim) -> None:
-    ids = fresh(sim, base_height=0.5)
+    fresh(sim, base_height=0.5)
     start = sim.base_pos[:, 2].clone()
     sim.step(sim.default_joint_pos.expand(NUM_ENVS, -1))
     assert (sim.base_pos[:, 2] < start).all() and (sim.base_lin_vel_w[:, 2] < -0.1).all()  # falling
@@ -89,18 +96,17 @@ def test_free_fall_lands_on_feet_and_carries_weight(sim: A1Sim) -> None:
     # On the feet: upright trunk, above the feet.
     assert (sim.projected_gravity_b[:, 2] < -0.95).all()
     assert (sim.base_pos[:, 2] > 0.2).all()
-    assert ids.numel() == NUM_ENVS
 
 
 def test_fallen_robot_reports_trunk_contact(sim: A1Sim) -> None:
-    ids = fresh(sim)
+    fresh(sim)
     upside_down = torch.tensor([[1.0, 0.0, 0.0, 0.0]]).repeat(NUM_ENVS, 1)  # 180 deg about x, (x, y, z, w)
     sim.reset_envs(
-        ids[:2],
-        sim.default_joint_pos.expand(2, -1),
-        torch.zeros(2, 12),
-        base_pos=torch.tensor([[0.0, 0.0, 0.15]]).repeat(2, 1),
-        base_quat=upside_down[:2],
+        envs(0, 1),
+        sim.default_joint_pos.expand(NUM_ENVS, -1),
+        torch.zeros(NUM_ENVS, 12),
+        base_pos=torch.tensor([[0.0, 0.0, 0.15]]).repeat(NUM_ENVS, 1),
+        base_quat=upside_down,
     )
     assert torch.allclose(sim.projected_gravity_b[:2], torch.tensor([0.0, 0.0, 1.0]), atol=1e-6)
     hold(sim, 50)
@@ -127,12 +133,15 @@ def test_torque_rms_matches_hand_computation(sim: A1Sim) -> None:
 
 
 def test_payload_increases_standing_torques(sim: A1Sim) -> None:
-    ids = fresh(sim)
-    sim.set_payload(ids[:2], torch.tensor([3.0, 3.0]), torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.0, 0.02]]))
+    fresh(sim)
+    nan = float("nan")  # the rows of the envs left out are not read
+    com = torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.0, 0.02], [nan, nan, nan], [nan, nan, nan]])
+    sim.set_payload(envs(0, 1), torch.tensor([3.0, 3.0, nan, nan]), com)
     assert torch.allclose(sim.total_mass, torch.tensor([15.453, 15.453, 12.453, 12.453]), atol=1e-3)
-    mj_mass = sim.solver.mjw_model.body_mass.numpy()  # in effect in the solver
+    hold(sim, 1)
+    mj_mass = sim.solver.mjw_model.body_mass.numpy()  # in effect in the solver from the next step on
     assert abs(mj_mass[0].sum() - 15.453) < 1e-3 and abs(mj_mass[2].sum() - 12.453) < 1e-3
-    hold(sim, 75)
+    hold(sim, 74)
     thigh_calf = [1, 2, 4, 5, 7, 8, 10, 11]
     loaded = sim.torque_rms[:2, thigh_calf].sum(dim=1)
     nominal = sim.torque_rms[2:, thigh_calf].sum(dim=1)
@@ -164,12 +173,13 @@ def test_reset_subset_leaves_others_untouched(sim: A1Sim) -> None:
         )
     }
     new_pose = sim.default_joint_pos + 0.05
+    nan = torch.full((NUM_ENVS, 1), float("nan"))  # the rows of the envs kept are not read
     sim.reset_envs(
-        torch.tensor([1]),
-        new_pose[None],
-        torch.zeros(1, 12),
-        base_pos=torch.tensor([[0.1, -0.2, 0.4]]),
-        base_lin_vel=torch.tensor([[0.5, 0.0, 0.0]]),
+        envs(1),
+        torch.where(envs(1)[:, None], new_pose, nan),
+        torch.where(envs(1)[:, None], 0.0, nan).expand(-1, 12),
+        base_pos=torch.where(envs(1)[:, None], torch.tensor([0.1, -0.2, 0.4]), nan),
+        base_lin_vel=torch.where(envs(1)[:, None], torch.tensor([0.5, 0.0, 0.0]), nan),
     )
     for name, value in snapshot.items():
         assert torch.equal(getattr(sim, name)[keep], value), name
@@ -182,8 +192,8 @@ def test_reset_subset_leaves_others_untouched(sim: A1Sim) -> None:
 
 
 def test_action_delay_shifts_the_target_by_k_steps(sim: A1Sim) -> None:
-    ids = fresh(sim)
-    sim.set_action_delay(ids, torch.tensor([0, 1, 2, 3]))
+    every = fresh(sim)
+    sim.set_action_delay(every, torch.tensor([0, 1, 2, 3]))
     hold(sim, 10)
     joint = 2  # FR calf
     step_target = sim.default_joint_pos.expand(NUM_ENVS, -1).clone()
@@ -198,24 +208,24 @@ def test_action_delay_shifts_the_target_by_k_steps(sim: A1Sim) -> None:
 
 
 def test_external_force_pushes_base_in_its_direction(sim: A1Sim) -> None:
-    ids = fresh(sim)
+    every = fresh(sim)
     hold(sim, 25)
     start = sim.base_pos.clone()
     forces = torch.tensor([[0.0, 0.0, 0.0], [40.0, 0.0, 0.0], [0.0, -40.0, 0.0], [0.0, 0.0, 0.0]])
-    sim.set_external_force(ids, forces)
+    sim.set_external_force(every, forces)
     assert torch.allclose(sim.external_force_w, forces)
     hold(sim, 15)
     moved = sim.base_pos - start
     assert moved[1, 0] > 0.02 and abs(moved[1, 1]) < 0.5 * moved[1, 0]
     assert moved[2, 1] < -0.02 and abs(moved[2, 0]) < 0.5 * abs(moved[2, 1])
     assert moved[0, :2].norm() < 0.01
-    sim.set_external_force(ids, torch.zeros(NUM_ENVS, 3))
+    sim.set_external_force(every, torch.zeros(NUM_ENVS, 3))
 
 
 def test_randomised_friction_is_in_effect(sim: A1Sim) -> None:
-    ids = fresh(sim)
+    every = fresh(sim)
     mu = torch.tensor([0.05, 0.3, 0.8, 1.25])
-    sim.set_friction(ids, mu)
+    sim.set_friction(every, mu)
     hold(sim, 10)
     # The friction of every active contact in the solver is the world's own value (not the ground's).
     d = sim.solver.mjw_data
@@ -227,23 +237,23 @@ def test_randomised_friction_is_in_effect(sim: A1Sim) -> None:
         assert abs(friction[worlds == w] - mu[w].item()).max() < 1e-6, (w, friction[worlds == w])
     # And it acts: a sideways push of 0.15 x weight makes the mu = 0.05 feet slide, not the others.
     start = sim.foot_pos_w[:, :, 1].mean(dim=1)
-    sim.set_external_force(ids, torch.tensor([[0.0, 0.15 * 12.453 * 9.81, 0.0]]).repeat(NUM_ENVS, 1))
+    sim.set_external_force(every, torch.tensor([[0.0, 0.15 * 12.453 * 9.81, 0.0]]).repeat(NUM_ENVS, 1))
     hold(sim, 25)
-    sim.set_external_force(ids, torch.zeros(NUM_ENVS, 3))
+    sim.set_external_force(every, torch.zeros(NUM_ENVS, 3))
     slide = sim.foot_pos_w[:, :, 1].mean(dim=1) - start
     assert slide[0] > 0.08 and slide[0] > 5 * slide[1:].abs().max(), slide
 
 
 def test_no_nans_under_random_targets(sim: A1Sim) -> None:
-    ids = fresh(sim)
+    every = fresh(sim)
     gen = torch.Generator().manual_seed(3)
-    sim.set_motor_strength(ids, 0.8 + 0.4 * torch.rand(NUM_ENVS, 12, generator=gen))
-    sim.set_action_delay(ids, torch.tensor([0, 1, 2, 3]))
+    sim.set_motor_strength(every, 0.8 + 0.4 * torch.rand(NUM_ENVS, 12, generator=gen))
+    sim.set_action_delay(every, torch.tensor([0, 1, 2, 3]))
     for i in range(300):
         targets = sim.default_joint_pos + 1.0 * (torch.rand(NUM_ENVS, 12, generator=gen) - 0.5)
         sim.step(targets)
         if i % 100 == 99:  # occasional resets, as an environment would do
-            sim.reset_envs(ids[:1], sim.default_joint_pos[None], torch.zeros(1, 12))
+            sim.reset_envs(envs(0), sim.default_joint_pos.expand(NUM_ENVS, -1), torch.zeros(NUM_ENVS, 12))
     for name in (
         "base_pos", "base_quat", "joint_pos", "joint_vel", "base_lin_vel_b", "base_ang_vel_b",
         "projected_gravity_b", "joint_torque", "torque_rms", "foot_pos_w", "foot_vel_w",
@@ -271,7 +281,7 @@ def test_heightfield_terrain_stands() -> None:
     upside_down = torch.tensor([[1.0, 0.0, 0.0, 0.0]]).repeat(2, 1)
     base_pos = torch.tensor([[0.0, 0.0, 0.15]]).repeat(2, 1)
     sim.reset_envs(
-        torch.arange(2), sim.default_joint_pos.expand(2, -1), torch.zeros(2, 12), base_pos, upside_down
+        envs(0, 1, n=2), sim.default_joint_pos.expand(2, -1), torch.zeros(2, 12), base_pos, upside_down
     )
     hold(sim, 50)
     assert sim.trunk_contact.all()

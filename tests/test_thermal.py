@@ -48,8 +48,9 @@ def one_node(resistance: float = 2.0, capacitance: float = 400.0, **heat: float)
     )
 
 
-def ids(n: int) -> torch.Tensor:
-    return torch.arange(n)
+def every(n: int) -> torch.Tensor:
+    """The (n,) bool mask selecting all n envs."""
+    return torch.ones(n, dtype=torch.bool)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -129,7 +130,7 @@ def test_file_errors_name_the_key(tmp_path: Path) -> None:
 def test_one_node_matches_exponential() -> None:
     params = one_node(resistance=2.0, capacitance=400.0, driver_power=1.0, friction_torque=0.2)
     net = ThermalNetwork(params, 1, "cpu", dt=0.02, dtype=F64)
-    net.reset(ids(1), torch.tensor([35.0]), torch.tensor([25.0]))
+    net.reset(every(1), torch.tensor([35.0]), torch.tensor([25.0]))
     tau, speed = torch.tensor([[10.0]], dtype=F64), torch.tensor([[3.0]], dtype=F64)
     heat = 0.4 * 10.0**2 + 1.0 + 0.2 * 3.0
     t_inf, rc = 25.0 + 2.0 * heat, 800.0
@@ -155,7 +156,7 @@ def test_two_nodes_exchange_conserves_energy() -> None:
     capacitance = torch.tensor(params.capacitances, dtype=F64)
     assert torch.allclose(capacitance @ F, -torch.full((2,), 1e-12, dtype=F64), atol=1e-15)
     net = ThermalNetwork(params, 1, "cpu", dt=0.02, dtype=F64)
-    net.reset(ids(1), torch.tensor([[60.0, 30.0]]), torch.tensor([25.0]))
+    net.reset(every(1), torch.tensor([[60.0, 30.0]]), torch.tensor([25.0]))
     energy0 = float(net.temperature[0, :2] @ capacitance)
     tau = torch.tensor([[2.0, 0.0]], dtype=F64)
     for _ in range(5000):
@@ -182,7 +183,7 @@ def test_zoh_step_equals_fine_rk4(a1: ThermalParams) -> None:
     F, G = state_space_matrices(a1)
     net = ThermalNetwork(a1, 1, "cpu", dt=0.5, dtype=F64)  # a long step makes the check meaningful
     x0 = 30.0 + 20.0 * torch.rand(13, generator=generator, dtype=F64)
-    net.reset(ids(1), x0[None, :12], torch.tensor([22.0]), pc_temperature=x0[12:13])
+    net.reset(every(1), x0[None, :12], torch.tensor([22.0]), pc_temperature=x0[12:13])
     x = x0.clone()
     for _ in range(20):
         tau = 12.0 * torch.rand(1, 12, generator=generator, dtype=F64)
@@ -216,7 +217,7 @@ def test_steady_state_is_linear_solution(a1: ThermalParams) -> None:
         u = torch.cat([heat, ambient[env : env + 1]])
         assert torch.allclose(steady[env, :13], torch.linalg.solve(F, -G @ u), atol=1e-10)
         assert steady[env, 13] == ambient[env]
-    net.reset(ids(2), torch.full((2,), 40.0), ambient)
+    net.reset(every(2), torch.full((2,), 40.0), ambient)
     for _ in range(800):  # 40000 s >> the slowest time constant (1500 s)
         net.step(tau, speed)
     assert torch.allclose(net.temperature, steady, atol=1e-6)
@@ -230,19 +231,21 @@ def test_batched_envs_are_independent(a1: ThermalParams) -> None:
     motors = 30.0 + 10.0 * torch.rand(3, 12, generator=generator)
     ambient = torch.tensor([5.0, 25.0, 40.0])
     batched = ThermalNetwork(a1, 3, "cpu")
-    batched.reset(ids(3), motors, ambient)
+    batched.reset(every(3), motors, ambient)
     for _ in range(200):
         batched.step(tau, speed)
     for env in range(3):
         single = ThermalNetwork(a1, 1, "cpu")
-        single.reset(ids(1), motors[env : env + 1], ambient[env : env + 1])
+        single.reset(every(1), motors[env : env + 1], ambient[env : env + 1])
         for _ in range(200):
             single.step(tau[env : env + 1], speed[env : env + 1])
         assert torch.allclose(single.temperature[0], batched.temperature[env], atol=1e-5)
         assert torch.allclose(single.dTdt[0], batched.dTdt[env], atol=1e-7)
     # resetting one env leaves the others alone
     before = batched.temperature.clone()
-    batched.reset(torch.tensor([1]), torch.tensor([50.0]), torch.tensor([20.0]))
+    nan = float("nan")  # the rows of the envs kept are not read
+    one = torch.tensor([False, True, False])
+    batched.reset(one, torch.tensor([nan, 50.0, nan]), torch.tensor([nan, 20.0, nan]))
     assert torch.equal(batched.temperature[[0, 2]], before[[0, 2]])
     assert torch.allclose(batched.temperature[1], torch.tensor([50.0] * 13 + [20.0]))
 
@@ -251,7 +254,7 @@ def test_float32_tracks_float64_over_seven_minutes(a1: ThermalParams) -> None:
     nets = [ThermalNetwork(a1, 1, "cpu", dtype=dtype) for dtype in (torch.float32, F64)]
     tau = torch.tensor([[3.0, 6.0, 10.0] * 4])
     for net in nets:
-        net.reset(ids(1), torch.tensor([35.0]), torch.tensor([25.0]))
+        net.reset(every(1), torch.tensor([35.0]), torch.tensor([25.0]))
         for _ in range(21000):
             net.step(tau.to(net.dtype), torch.zeros_like(tau, dtype=net.dtype))
     assert torch.allclose(nets[0].temperature.double(), nets[1].temperature, atol=1e-4)
@@ -260,14 +263,15 @@ def test_float32_tracks_float64_over_seven_minutes(a1: ThermalParams) -> None:
 
 def test_reset_shapes_and_defaults(a1: ThermalParams) -> None:
     net = ThermalNetwork(a1, 4, "cpu")
-    motors = torch.arange(24, dtype=torch.float32).reshape(2, 12) + 30.0
-    net.reset(torch.tensor([3, 1]), motors, torch.tensor([20.0, 21.0]))
-    assert torch.allclose(net.motor_temperature[[3, 1]], motors)
-    assert torch.allclose(net.temperature[[3, 1], 12], motors.mean(dim=1))  # PC default: mean motor
+    motors = torch.arange(48, dtype=torch.float32).reshape(4, 12) + 30.0
+    odd = torch.tensor([False, True, False, True])
+    net.reset(odd, motors, torch.tensor([0.0, 21.0, 0.0, 20.0]))
+    assert torch.allclose(net.motor_temperature[[3, 1]], motors[[3, 1]])
+    assert torch.allclose(net.motor_temperature[[0, 2]], torch.full((2, 12), 25.0))  # not reset
+    assert torch.allclose(net.temperature[[3, 1], 12], motors[[3, 1]].mean(dim=1))  # PC default: mean motor
     assert torch.allclose(net.ambient[[3, 1]], torch.tensor([20.0, 21.0]))
-    net.reset(
-        torch.tensor([0]), torch.tensor([40.0]), torch.tensor([25.0]), pc_temperature=torch.tensor([33.0])
-    )
+    first = torch.tensor([True, False, False, False])
+    net.reset(first, torch.full((4,), 40.0), torch.full((4,), 25.0), pc_temperature=torch.full((4,), 33.0))
     assert float(net.temperature[0, 12]) == 33.0
     assert net.motor_temperature.shape == (4, 12) and net.dTdt.shape == (4, 12)
     assert (net.dTdt[0] < 0).all()  # zero-torque derivative of a 40 C robot in 25 C air
@@ -325,7 +329,7 @@ def test_identification_recovers_parameters(a1: ThermalParams) -> None:
     tau = np.repeat(rng.uniform(0, 1, (steps // segment, 12)) * np.tile([4.0, 8.0, 12.0], 4), segment, axis=0)
     speed = np.repeat(rng.uniform(0, 8, (steps // segment, 12)), segment, axis=0)
     net = ThermalNetwork(truth, 1, "cpu", dt=dt, dtype=F64)  # the data come from the env's simulator
-    net.reset(ids(1), torch.tensor([30.0]), torch.tensor([25.0]))
+    net.reset(every(1), torch.tensor([30.0]), torch.tensor([25.0]))
     temps = [net.motor_temperature[0].clone()]
     for k in range(steps - 1):
         net.step(torch.from_numpy(tau[k : k + 1]), torch.from_numpy(speed[k : k + 1]))
@@ -347,7 +351,7 @@ def test_identification_of_joule_coeff_alone(a1: ThermalParams) -> None:
     params = one_node()
     truth = params.replace(joule_coeff=0.47)
     net = ThermalNetwork(truth, 1, "cpu", dt=5.0, dtype=F64)
-    net.reset(ids(1), torch.tensor([30.0]), torch.tensor([25.0]))
+    net.reset(every(1), torch.tensor([30.0]), torch.tensor([25.0]))
     tau = torch.tensor([[8.0]], dtype=F64)
     temps = [float(net.motor_temperature[0, 0])]
     for _ in range(299):

@@ -59,7 +59,8 @@ def _minutes_to_tmax(params: Any, t_max: float) -> dict[str, float | None]:
     calves = calves or list(range(params.num_motors))  # a network without calf motors: all motors
     count = len(CALF_TORQUES)
     network = ThermalNetwork(params, count, "cpu", dt=REPORT_STEP, dtype=torch.float64)
-    network.reset(torch.arange(count), torch.full((count,), START_TEMPERATURE), torch.full((count,), AMBIENT))
+    every_env = torch.ones(count, dtype=torch.bool)
+    network.reset(every_env, torch.full((count,), START_TEMPERATURE), torch.full((count,), AMBIENT))
     tau = torch.tensor(CALF_TORQUES, dtype=torch.float64)[:, None] * weights
     speed = torch.zeros_like(tau)
     steps = round(HORIZON / REPORT_STEP)

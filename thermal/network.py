@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import torch
 
+from legged_thermal.masks import assign_rows, rows
+
 from .cbf import CBFConfig, derive_gamma_T, zero_torque_rate_at_clip_max
 from .params import ThermalParams
 
@@ -210,40 +212,42 @@ class ThermalNetwork:
 
     def reset(
         self,
-        env_ids: torch.Tensor,
+        env_mask: torch.Tensor,
         motor_temperature: torch.Tensor,
         ambient: torch.Tensor,
         pc_temperature: torch.Tensor | None = None,
     ) -> None:
-        """Set the temperatures of some envs.
+        """Set the temperatures of the envs in ``env_mask``; the others keep theirs (no host sync).
 
         The passive nodes (the PC) default to the mean initial motor temperature of the env: the robot
         is assumed to have been on long enough for the trunk to share the motors' temperature. ``dTdt``
         of the reset envs becomes the derivative at zero torque and zero joint speed.
 
         Args:
-            env_ids: Indices of the envs to reset (n,), long.
-            motor_temperature: Initial motor temperatures (n, M), or (n,) for all motors alike [C].
-            ambient: Ambient temperature (n,) [C].
-            pc_temperature: Initial passive-node temperatures (n,) or (n, P) [C]; None: see above.
+            env_mask: The envs to reset (N,), bool.
+            motor_temperature: Initial motor temperatures (N, M), or (N,) for all motors alike [C].
+            ambient: Ambient temperature (N,) [C].
+            pc_temperature: Initial passive-node temperatures (N,) or (N, P) [C]; None: see above.
+
+        Of the values, only the rows of the reset envs are read.
         """
         m, n = self._num_motors, self._num_states
-        count = env_ids.shape[0]
+        num_envs = self.num_envs
         motor = motor_temperature.to(self.temperature)
         if motor.dim() == 1:
-            motor = motor[:, None].expand(count, m)
+            motor = motor[:, None].expand(num_envs, m)
         if pc_temperature is None:
-            passive = motor.mean(dim=1, keepdim=True).expand(count, n - m)
+            passive = motor.mean(dim=1, keepdim=True).expand(num_envs, n - m)
         else:
             passive = pc_temperature.to(self.temperature)
-            passive = passive[:, None].expand(count, n - m) if passive.dim() == 1 else passive
+            passive = passive[:, None].expand(num_envs, n - m) if passive.dim() == 1 else passive
         values = torch.cat([motor, passive, ambient.to(self.temperature)[:, None]], dim=1)
-        self.temperature[env_ids] = values
-        self._compensation[env_ids] = 0.0
-        x = values[:, :n]
-        derivative = torch.addmm(self._G_const, x, self._F_motor_T)
+        mask = env_mask.to(self.device)
+        assign_rows(self.temperature, mask, values)
+        self._compensation.masked_fill_(rows(mask, self._compensation), 0.0)
+        derivative = torch.addmm(self._G_const, values[:, :n], self._F_motor_T)
         derivative.addr_(values[:, n], self._G_ambient)
-        self.dTdt[env_ids] = derivative
+        assign_rows(self.dTdt, mask, derivative)
 
     def step(self, tau_rms: torch.Tensor, joint_speed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Advance all envs by one step h with the input held constant over it.

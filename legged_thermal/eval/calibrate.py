@@ -68,8 +68,8 @@ def minutes_to_protection_grid(
     scale = torch.tensor([math.sqrt(k / params.joule_coeff) for k in grid], dtype=torch.float32)
     scale = scale.repeat_interleave(n).unsqueeze(1)  # (g * n, 1): grid-major
     network = ThermalNetwork(params, g * n, "cpu", dt=dt)
-    ids = torch.arange(g * n)
-    network.reset(ids, torch.full((g * n, 12), init_temp), torch.full((g * n,), ambient))
+    every_env = torch.ones(g * n, dtype=torch.bool)
+    network.reset(every_env, torch.full((g * n, 12), init_temp), torch.full((g * n,), ambient))
     first = torch.full((g * n,), math.inf, dtype=torch.float64)
     for step in range(round(minutes * 60.0 / dt)):
         k = step % steps

@@ -116,10 +116,9 @@ def make_env(task: str, scenario: Scenario, device: str, backend: str = "newton"
 
     cfg = build(TaskConfig, TASKS.get(task).files(), [*scenario_overrides(scenario), *extra])
     env = A1ThermalEnv(cfg, device=device, backend=backend)
-    ids = env.all_env_ids
     env.payload_mass[:] = scenario.payload
     env.com_offset[:] = torch.tensor(scenario.payload_com, device=env.device)
-    env.sim.set_payload(ids, env.payload_mass, env.com_offset)
+    env.sim.set_payload(env.all_envs, env.payload_mass, env.com_offset)
     return env
 
 

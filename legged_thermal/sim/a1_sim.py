@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from legged_thermal.masks import assign_rows, rows
 from legged_thermal.resources import resource_path
 from legged_thermal.sim.config import SimConfig
 from legged_thermal.sim.contacts import ContactFlags
@@ -170,7 +171,7 @@ class A1Sim(ContactFlags):
         self._init_contact_slots()
 
         # --- initial state, warm-up (kernel compilation, lazy solver buffers), graph capture ----
-        all_envs = torch.arange(n, device=self.device)
+        all_envs = torch.ones(n, dtype=torch.bool, device=self.device)
         self.reset_envs(
             all_envs, self.default_joint_pos.expand(n, -1), torch.zeros(n, 12, device=self.device)
         )
@@ -338,6 +339,9 @@ class A1Sim(ContactFlags):
         self._nominal_trunk_mass = float(self._body_mass[0, 0])
         self._nominal_trunk_com = self._body_com[0, 0].clone()
         self._nominal_trunk_inertia = self._body_inertia[0, 0].clone()
+        self._nominal_trunk_inv_inertia = torch.linalg.inv(self._nominal_trunk_inertia)
+        self._model_changes = 0
+        """``ModelFlags`` of the edits the solver has yet to take (see :meth:`_notify_model_changes`)."""
         self._shape_mu = t(self.model.shape_material_mu)[: n * self._shapes_per_world].view(n, -1)
         self._body_f = [t(s.body_f).view(n, self._bodies_per_world, 6) for s in (self.state_0, self.state_1)]
 
@@ -354,9 +358,8 @@ class A1Sim(ContactFlags):
             if 0 <= shape < self._shapes_per_world:
                 geom_slot[geom] = slot_of_name.get(labels[shape], -1)
         self._geom_slot = self._wp.array(geom_slot, dtype=self._wp.int32, device=self._wp_device)
-        self._collider_columns = torch.tensor(
-            [labels.index(name) for name in slot_of_name], dtype=torch.long, device=self.device
-        )
+        self._is_collider = torch.zeros(self._shapes_per_world, dtype=torch.bool, device=self.device)
+        self._is_collider[[labels.index(name) for name in slot_of_name]] = True
 
     # ------------------------------------------------------------------------------------------
     # stepping
@@ -368,11 +371,23 @@ class A1Sim(ContactFlags):
         Args:
             joint_targets: (N, 12) joint position targets [rad]; copied, so the caller may reuse it.
         """
+        self._notify_model_changes()
         self._targets_in_t.copy_(joint_targets)
         if self._graph is not None:
             self._wp.capture_launch(self._graph)
         else:
             self._control_step()
+
+    def _notify_model_changes(self) -> None:
+        """Hand the solver the model edits of the randomisation hooks, once for all of them.
+
+        MuJoCo-Warp keeps its own copy of the model; ``notify_model_changed`` refreshes it and, for
+        inertial properties, recomputes the mass-dependent constants (``set_const``) of every world.
+        Batching the hooks' edits up to the next step runs that once, not once per hook.
+        """
+        if self._model_changes:
+            self.solver.notify_model_changed(self._model_changes)
+            self._model_changes = 0
 
     def _control_step(self) -> None:
         wp, k, cfg, n = self._wp, self._kernels, self.cfg, self.num_envs
@@ -462,7 +477,7 @@ class A1Sim(ContactFlags):
 
     def reset_envs(
         self,
-        env_ids: torch.Tensor,
+        env_mask: torch.Tensor,
         joint_pos: torch.Tensor,
         joint_vel: torch.Tensor,
         base_pos: torch.Tensor | None = None,
@@ -470,128 +485,128 @@ class A1Sim(ContactFlags):
         base_lin_vel: torch.Tensor | None = None,
         base_ang_vel: torch.Tensor | None = None,
     ) -> None:
-        """Set the state of some worlds; the others are untouched.
+        """Set the state of the worlds in ``env_mask``; the others are untouched.
+
+        Runs the same kernels whatever the mask holds (none selected is a no-op), with no host sync. Of
+        the values (N rows each), only the rows of the selected worlds are read.
 
         Args:
-            env_ids: (n,) world indices.
-            joint_pos: (n, 12) joint angles [rad]; also fills the action-delay history of these worlds.
-            joint_vel: (n, 12) joint speeds [rad/s].
-            base_pos: (n, 3) trunk position relative to the world's ``env_origins`` row [m]; default
+            env_mask: (N,) bool, the worlds to reset.
+            joint_pos: (N, 12) joint angles [rad]; also fills the action-delay history of these worlds.
+            joint_vel: (N, 12) joint speeds [rad/s].
+            base_pos: (N, 3) trunk position relative to the world's ``env_origins`` row [m]; default
                 (0, 0, ``base_init_height``) (the origin's z is the terrain height there).
-            base_quat: (n, 4) trunk orientation (x, y, z, w); default identity. Normalised here.
-            base_lin_vel: (n, 3) velocity of the trunk frame origin [m/s], world frame; default zero.
-            base_ang_vel: (n, 3) trunk angular velocity [rad/s], world frame; default zero.
+            base_quat: (N, 4) trunk orientation (x, y, z, w); default identity. Normalised here.
+            base_lin_vel: (N, 3) velocity of the trunk frame origin [m/s], world frame; default zero.
+            base_ang_vel: (N, 3) trunk angular velocity [rad/s], world frame; default zero.
         """
-        ids = env_ids.to(device=self.device, dtype=torch.long)
-        count = ids.shape[0]
-        if count == 0:
-            return
-        dev = self.device
-        zeros3 = torch.zeros(count, 3, device=dev)
-        if base_pos is None:
-            base_pos = self._default_base_pos.expand(count, 3)
+        n, dev, f32 = self.num_envs, self.device, torch.float32
+        mask = env_mask.to(dev)
+        jp = joint_pos.to(dev, f32)
+        base_pos = self._default_base_pos if base_pos is None else base_pos.to(dev, f32)
         if base_quat is None:
-            base_quat = self._identity_quat.expand(count, 4)
-        base_quat = torch.nn.functional.normalize(base_quat.to(dev, torch.float32), dim=-1)
-        lin = zeros3 if base_lin_vel is None else base_lin_vel.to(dev, torch.float32)
-        ang = zeros3 if base_ang_vel is None else base_ang_vel.to(dev, torch.float32)
-        jp = joint_pos.to(dev, torch.float32)
-        self._jq[ids, 0:3] = self.env_origins[ids] + base_pos.to(dev, torch.float32)
-        self._jq[ids, 3:7] = base_quat
-        self._jq[ids, 7:] = jp
-        com_w = quat_rotate(base_quat, self._body_com[ids, 0])
-        self._jqd[ids, 0:3] = lin + torch.cross(ang, com_w, dim=-1)  # Newton stores the CoM velocity
-        self._jqd[ids, 3:6] = ang
-        self._jqd[ids, 6:] = joint_vel.to(dev, torch.float32)
-        self._history_t[:, ids] = jp
-        self._tau_sq_sum_t[ids] = 0.0
-        self.joint_torque[ids] = 0.0
-        self.torque_rms[ids] = 0.0
-        self._slot_force_t[ids] = 0.0
+            base_quat = self._identity_quat.expand(n, 4)
+        else:
+            base_quat = torch.nn.functional.normalize(base_quat.to(dev, f32), dim=-1)
+        assign_rows(self._jq, mask, torch.cat([self.env_origins + base_pos, base_quat, jp], dim=1))
+        zeros = torch.zeros(n, 3, device=dev)
+        lin = zeros if base_lin_vel is None else base_lin_vel.to(dev, f32)
+        ang = zeros if base_ang_vel is None else base_ang_vel.to(dev, f32)
+        if base_ang_vel is not None:  # Newton stores the CoM velocity
+            lin = lin + torch.cross(ang, quat_rotate(base_quat, self._body_com[:, 0]), dim=-1)
+        assign_rows(self._jqd, mask, torch.cat([lin, ang, joint_vel.to(dev, f32)], dim=1))
+        assign_rows(self._history_t.transpose(0, 1), mask, jp.unsqueeze(1))
+        for buffer in (self._tau_sq_sum_t, self.joint_torque, self.torque_rms, self._slot_force_t):
+            buffer.masked_fill_(rows(mask, buffer), 0.0)
         # Clear MuJoCo's warm start of these worlds, and refresh body poses and derived quantities now so
         # that observations computed right after a reset see the new state.
-        self._world_mask_t.zero_()
-        self._world_mask_t[ids] = True
+        self._world_mask_t[:n] = mask
         self.solver.reset(self.state_0, self._world_mask, flags=0)
         self._newton.eval_fk(
             self.model,
             self.state_0.joint_q,
             self.state_0.joint_qd,
             self.state_0,
-            mask=self._world_mask[: self.num_envs],
+            mask=self._world_mask[:n],
         )
         self._update_derived(contacts=False)
 
-    def set_payload(self, env_ids: torch.Tensor, mass_kg: torch.Tensor, com_offset_m: torch.Tensor) -> None:
-        """Add a payload to the trunk of some worlds (replaces any earlier payload).
+    def set_payload(self, env_mask: torch.Tensor, mass_kg: torch.Tensor, com_offset_m: torch.Tensor) -> None:
+        """Add a payload to the trunk of the worlds in ``env_mask`` (replaces any earlier payload).
 
         Trunk mass = nominal + ``mass_kg``; trunk CoM = nominal + ``com_offset_m`` (trunk frame). The
         payload is taken to be spread like the trunk's own mass, so the trunk's inertia about its CoM is
         the nominal one scaled by (nominal + payload) / nominal (no parallel-axis term).
 
+        The solver takes the new inertial properties at the next :meth:`step`, which recomputes MuJoCo's
+        mass-dependent constants of all worlds once however many hooks changed them (a few dozen kernel
+        launches: a cost per step for a term that runs at every reset).
+
         Args:
-            env_ids: (n,) world indices.
-            mass_kg: (n,) payload mass [kg], >= 0.
-            com_offset_m: (n, 3) CoM displacement [m], trunk frame.
+            env_mask: (N,) bool, the worlds to change.
+            mass_kg: (N,) payload mass [kg], >= 0.
+            com_offset_m: (N, 3) CoM displacement [m], trunk frame.
         """
-        ids = env_ids.to(device=self.device, dtype=torch.long)
+        mask = env_mask.to(self.device)
         mass = self._nominal_trunk_mass + mass_kg.to(self.device, torch.float32)
         scale = (mass / self._nominal_trunk_mass).view(-1, 1, 1)
-        inertia = self._nominal_trunk_inertia * scale
-        self._body_mass[ids, 0] = mass
-        self._body_inv_mass[ids, 0] = 1.0 / mass
-        self._body_com[ids, 0] = self._nominal_trunk_com + com_offset_m.to(self.device, torch.float32)
-        self._body_inertia[ids, 0] = inertia
-        self._body_inv_inertia[ids, 0] = torch.linalg.inv(inertia)
-        self.solver.notify_model_changed(self._newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
+        assign_rows(self._body_mass[:, 0], mask, mass)
+        assign_rows(self._body_inv_mass[:, 0], mask, 1.0 / mass)
+        com = self._nominal_trunk_com + com_offset_m.to(self.device, torch.float32)
+        assign_rows(self._body_com[:, 0], mask, com)
+        assign_rows(self._body_inertia[:, 0], mask, self._nominal_trunk_inertia * scale)
+        assign_rows(self._body_inv_inertia[:, 0], mask, self._nominal_trunk_inv_inertia / scale)
+        self._model_changes |= int(self._newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
 
-    def set_friction(self, env_ids: torch.Tensor, mu: torch.Tensor) -> None:
+    def set_friction(self, env_mask: torch.Tensor, mu: torch.Tensor) -> None:
         """Set the sliding friction coefficient of the robot's colliders (feet, trunk, thighs) [-].
 
         The ground is shared by all worlds; the colliders have MuJoCo priority 1 over the ground, so
-        their coefficient is the one used in every ground contact of that world.
+        their coefficient is the one used in every ground contact of that world. The solver takes it at
+        the next :meth:`step` (as :meth:`set_payload`).
 
         Args:
-            env_ids: (n,) world indices.
-            mu: (n,) friction coefficients.
+            env_mask: (N,) bool, the worlds to change.
+            mu: (N,) friction coefficients.
         """
-        ids = env_ids.to(device=self.device, dtype=torch.long)
-        values = mu.to(self.device, torch.float32).view(-1, 1).expand(-1, self._collider_columns.shape[0])
-        self._shape_mu[ids.view(-1, 1), self._collider_columns.view(1, -1)] = values
-        self.solver.notify_model_changed(self._newton.ModelFlags.SHAPE_PROPERTIES)
+        selected = env_mask.to(self.device).view(-1, 1) & self._is_collider
+        mu_rows = mu.to(self.device, torch.float32).view(-1, 1)
+        self._shape_mu.copy_(torch.where(selected, mu_rows, self._shape_mu))
+        self._model_changes |= int(self._newton.ModelFlags.SHAPE_PROPERTIES)
 
-    def set_external_force(self, env_ids: torch.Tensor, force_w: torch.Tensor) -> None:
-        """Apply a persistent force at the trunk CoM of some worlds, every substep until changed.
+    def set_external_force(self, env_mask: torch.Tensor, force_w: torch.Tensor) -> None:
+        """Apply a persistent force at the trunk CoM of the worlds in ``env_mask``, every substep until
+        changed.
 
         Args:
-            env_ids: (n,) world indices.
-            force_w: (n, 3) force [N], world frame (zero to remove).
+            env_mask: (N,) bool, the worlds to change.
+            force_w: (N, 3) force [N], world frame (zero to remove).
         """
-        ids = env_ids.to(device=self.device, dtype=torch.long)
+        mask = env_mask.to(self.device)
+        force = force_w.to(self.device, torch.float32)
+        wrench = torch.cat([force, torch.zeros_like(force)], dim=1)
         for body_f in self._body_f:  # both states: the solver reads whichever is the input state
-            body_f[ids, 0, 0:3] = force_w.to(self.device, torch.float32)
-            body_f[ids, 0, 3:6] = 0.0
+            assign_rows(body_f[:, 0], mask, wrench)
 
-    def set_motor_strength(self, env_ids: torch.Tensor, scale: torch.Tensor) -> None:
+    def set_motor_strength(self, env_mask: torch.Tensor, scale: torch.Tensor) -> None:
         """Scale the PD torque of each joint (before the clip at ``torque_limit``, which stays as is).
 
         Args:
-            env_ids: (n,) world indices.
-            scale: (n, 12) multipliers [-].
+            env_mask: (N,) bool, the worlds to change.
+            scale: (N, 12) multipliers [-].
         """
-        ids = env_ids.to(device=self.device, dtype=torch.long)
-        self._strength_t[ids] = scale.to(self.device, torch.float32)
+        assign_rows(self._strength_t, env_mask.to(self.device), scale.to(self.device, torch.float32))
 
-    def set_action_delay(self, env_ids: torch.Tensor, steps: torch.Tensor) -> None:
-        """Delay the joint targets of some worlds by 0..3 control steps.
+    def set_action_delay(self, env_mask: torch.Tensor, steps: torch.Tensor) -> None:
+        """Delay the joint targets of the worlds in ``env_mask`` by 0..3 control steps.
 
         Args:
-            env_ids: (n,) world indices.
-            steps: (n,) integer delays; the PD law uses the targets given ``steps`` calls of
+            env_mask: (N,) bool, the worlds to change.
+            steps: (N,) integer delays; the PD law uses the targets given ``steps`` calls of
                 :meth:`step` ago (0: the current call's).
         """
-        ids = env_ids.to(device=self.device, dtype=torch.long)
-        self._delay_t[ids] = steps.to(self.device).clamp(0, self._kernels.DELAY_SLOTS - 1).to(torch.int32)
+        steps = steps.to(self.device).clamp(0, self._kernels.DELAY_SLOTS - 1).to(torch.int32)
+        assign_rows(self._delay_t, env_mask.to(self.device), steps)
 
     # ------------------------------------------------------------------------------------------
     # derived read-outs
