@@ -1,16 +1,20 @@
 # The reproduction (issues 6, 8, 11) on one GPU, after staging the devpack:
 #   bash scripts/device/reproduce.sh baseline MINUTES  # train a1_baseline (fast preset), calibrate the
-#                                                      # Joule coefficient on it, evaluate it (10 min)
+#                                                      # Joule coefficient on it, evaluate it
 #   bash scripts/device/reproduce.sh thermal MINUTES   # a1_thermal and a1_thermal_adaptive side by side,
 #                                                      # started from the baseline's networks; a second
 #                                                      # call continues the runs. CBF_WEIGHTS="0.1 0.05"
 #                                                      # trains one a1_thermal run per weight
-# A call takes MINUTES + about 2 min, + 2.5 min for the kernel compile on a fresh machine: keep MINUTES at
-# 3 for the first call of a machine (the call limit is 10 min; three runs and six evaluations take longer
-# to start and finish than one).
+# A call takes MINUTES + about 1.5 min, + 2.5 min for the kernel compile on a fresh machine, + the quick
+# evaluations (EVAL_MINUTES of walking, default 2; EVAL=0 skips them). The call limit is 10 min: 8 quick
+# evaluations of 10 minutes side by side did not end within 3.5 min (H200, 2026-12-13).
 # thermal without a baseline stage before it starts from the shipped resources/policies/a1_baseline.
-# State between calls lives in $RUNS (the tree is sent afresh with every call); each run comes back as
-# $OUT/<task>-<run>.tar.gz, the quick evaluations (GPU, Newton) as $OUT/<stage>.json.
+# State between calls lives in $RUNS. Each run comes back as $OUT/<task>-<run>.tar.gz (its last checkpoint
+# and logs), packed before the quick evaluations so that a call cut short still returns it, and the quick
+# evaluations (GPU, Newton) as $OUT/<stage>.json. A machine can be taken back between calls (it happened
+# twice on 2026-12-13): copy the tarballs to logs/device/carry/ here and name that folder in the next
+# call's `carry` (not in a staging call: a devpack part leaves no room); runs missing from $RUNS are
+# unpacked from there and continue.
 source scripts/device/setup.sh
 stage=$1; minutes=$2
 
@@ -48,6 +52,12 @@ PY
 }
 
 rm -rf "$RUNS/eval"
+for tarball in logs/device/carry/*.tar.gz; do  # runs carried in from a machine since taken back
+  [ -e "$tarball" ] || continue
+  name=$(basename "$tarball" .tar.gz); task=${name%-*}; run=${name##*-}
+  [ -d "$RUNS/$task/$run" ] && continue
+  mkdir -p "$RUNS/$task" && tar -xzf "$tarball" -C "$RUNS/$task" && echo "carried in: $task/$run"
+done
 # Compile the simulator's and the env's kernels once (155 s on a fresh H200, seconds when cached) before
 # runs side by side would compile them at the same time.
 python -m legged_thermal.bench --mode env --device cuda --num-envs 64 --steps 5 2>&1 | quiet | tail -1 | cut -c1-200
@@ -58,10 +68,12 @@ case $stage in
       --device cuda --json 2>&1 | quiet | tail -1 > "$RUNS/calibrate.json"
     k=$(python -c "import json,sys; print(json.load(open(sys.argv[1]))['joule_coeff'])" "$RUNS/calibrate.json")
     echo "$k" > "$RUNS/joule_coeff"; echo "joule_coeff: $k"
-    quick_eval a1_baseline fast walk 1.0 10 --set "env.thermal.joule_coeff=$k" &
-    quick_eval a1_baseline fast cold 1.2 2 --set "env.thermal.joule_coeff=$k" &
-    wait
     pack a1_baseline fast; cp "$RUNS/calibrate.json" "$OUT/"
+    if [ "${EVAL:-1}" = 1 ]; then
+      quick_eval a1_baseline fast walk 1.0 "${EVAL_MINUTES:-2}" --set "env.thermal.joule_coeff=$k" &
+      quick_eval a1_baseline fast cold 1.2 2 --set "env.thermal.joule_coeff=$k" &
+      wait
+    fi
     summary baseline ;;
   thermal)
     # One a1_thermal run per CBF weight in $CBF_WEIGHTS (default: the task's 0.1) and a1_thermal_adaptive
@@ -85,13 +97,15 @@ case $stage in
         --set "rewards.motor_temperature_cbf.weight=${run:1}" &
     done
     wait
-    for entry in "${runs[@]}"; do
-      read -r task run <<< "$entry"
-      quick_eval "$task" "$run" walk 1.0 10 "${k_args[@]}" &
-      quick_eval "$task" "$run" cold 1.2 2 "${k_args[@]}" &
-    done
-    wait
     for entry in "${runs[@]}"; do read -r task run <<< "$entry"; pack "$task" "$run"; done
+    if [ "${EVAL:-1}" = 1 ]; then
+      for entry in "${runs[@]}"; do
+        read -r task run <<< "$entry"
+        quick_eval "$task" "$run" walk 1.0 "${EVAL_MINUTES:-2}" "${k_args[@]}" &
+        quick_eval "$task" "$run" cold 1.2 2 "${k_args[@]}" &
+      done
+      wait
+    fi
     summary thermal ;;
   *) echo "unknown stage '$stage': expected baseline or thermal"; exit 2 ;;
 esac
