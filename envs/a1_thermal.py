@@ -216,6 +216,7 @@ class A1ThermalEnv(VecEnv):
     def _update_curriculum(self) -> None:
         ramp = self.cfg.env.randomisation_ramp_steps
         self.randomisation.set_curriculum(self.common_step_counter / ramp if ramp > 0 else 1.0)
+        self.reward_manager.set_step(self.common_step_counter)
 
     # ------------------------------------------------------------------------------------------ commands
 

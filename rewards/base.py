@@ -68,6 +68,18 @@ class RewardParams:
 
     weight: float = 0.0
     """Scale of the term; 0 switches it off. The manager multiplies by weight * dt."""
+    weight_ramp_steps: tuple[int, int] = (0, 0)
+    """A curriculum of the weight, in the env's control steps (``common_step_counter``, which a run
+    started with ``--init-from`` continues from the checkpoint's iteration): 0 before the first, growing
+    linearly to ``weight`` at the second. ``(0, 0)``: the full weight from the start."""
+
+    def __post_init__(self) -> None:
+        start, end = self.weight_ramp_steps
+        if not 0 <= start <= end:
+            raise ValueError(
+                f"weight_ramp_steps must be [start, end] with 0 <= start <= end control steps, got "
+                f"{list(self.weight_ramp_steps)}"
+            )
 
 
 class RewardTerm:

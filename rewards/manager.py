@@ -40,9 +40,18 @@ class RewardManager:
             name: REWARD_TERMS.get(name)(params) for name, params in table.items() if params.weight != 0.0
         }
         self.names = list(self.terms)
-        self._scale = torch.tensor(
+        self._weight_dt = torch.tensor(
             [[term.params.weight * dt] for term in self.terms.values()], device=device
         ).reshape(len(self.names), 1)
+        self._scale = self._weight_dt.clone()
+        ramps = [term.params.weight_ramp_steps for term in self.terms.values()]
+        self._ramp_end = max((end for _, end in ramps), default=0)
+        self._ramped = torch.tensor([end > 0 for _, end in ramps], device=device).reshape(-1, 1)
+        self._ramp_start = torch.tensor([float(start) for start, _ in ramps], device=device).reshape(-1, 1)
+        self._ramp_length = torch.tensor(
+            [float(max(end - start, 1)) for start, end in ramps], device=device
+        ).reshape(-1, 1)
+        self._ramp_step: int | None = None
         self._after_clip = torch.tensor(
             [term.after_clip for term in self.terms.values()], dtype=torch.bool, device=device
         )
@@ -59,6 +68,19 @@ class RewardManager:
     def episode_sums(self) -> dict[str, torch.Tensor]:
         """Each term's weighted sum (N,) over the current episodes."""
         return dict(zip(self.names, self._sums, strict=True))
+
+    def set_step(self, step: int) -> None:
+        """Apply the terms' weight curricula (``weight_ramp_steps``) at control step ``step``.
+
+        Computed on the device from the step number (no host-to-device copy), and only while a ramp is
+        still running: from the last ramp's end on, the scale stays at the full weights.
+        """
+        at_full = self._ramp_step is not None and min(step, self._ramp_step) >= self._ramp_end
+        if self._ramp_end == 0 or step == self._ramp_step or at_full:
+            return
+        self._ramp_step = step
+        progress = ((step - self._ramp_start) / self._ramp_length).clamp(0.0, 1.0)
+        torch.mul(self._weight_dt, torch.where(self._ramped, progress, 1.0), out=self._scale)
 
     def compute(self, data: StepData) -> torch.Tensor:
         """The total reward (N,) of this step; the weighted terms are kept in ``last_values``."""
@@ -93,5 +115,9 @@ class RewardManager:
 
     def table(self) -> str:
         """A printable table of the active terms and their weights."""
-        rows = [f"  {name:<24} {term.params.weight:>10g}" for name, term in self.terms.items()]
+        rows = []
+        for name, term in self.terms.items():
+            start, end = term.params.weight_ramp_steps
+            ramp = f"  (from 0 at step {start} to full at step {end})" if end > 0 else ""
+            rows.append(f"  {name:<24} {term.params.weight:>10g}{ramp}")
         return "reward terms (key, weight):\n" + "\n".join(rows)

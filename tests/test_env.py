@@ -141,6 +141,20 @@ def test_randomisation_curriculum_grows_ranges_from_nominal(env) -> None:
         env.randomisation.set_curriculum(1.0)
 
 
+def test_reward_weight_ramp_follows_the_env_step_counter() -> None:
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+    cfg = task_config("a1_thermal", "rewards.motor_temperature_cbf.weight_ramp_steps=[100, 200]")
+    env = A1ThermalEnv(cfg, device="cpu")
+    env.thermal.temperature[:, :12] = 70.0  # above T_max: violated unless the motors cool fast enough
+    env.step(torch.zeros(NUM_ENVS, 12))
+    assert torch.all(env.reward_manager.last_values["motor_temperature_cbf"] == 0.0)
+    env.common_step_counter = 199  # the step makes it 200: the end of the ramp
+    env.thermal.temperature[:, :12] = 70.0
+    env.step(torch.zeros(NUM_ENVS, 12))
+    assert torch.any(env.reward_manager.last_values["motor_temperature_cbf"] < 0.0)  # where it cannot cool
+
+
 def test_air_time_is_reported_at_touchdown(env) -> None:
     for _ in range(30):  # the robots drop from the spawn height onto their feet
         env.step(torch.zeros(NUM_ENVS, 12))

@@ -192,3 +192,27 @@ def test_feet_air_time_rewards_long_swings_only_when_commanded() -> None:
     data = make_data(foot_air_time=swing, command=command)
     value = term("feet_air_time", target=0.5, min_command=0.1)(data)
     assert value.tolist() == pytest.approx([(0.7 - 0.5) + (0.3 - 0.5), 0.0])
+
+
+def test_weight_ramp_grows_the_weight_between_its_steps_and_follows_the_step_counter() -> None:
+    table = {
+        "termination": REWARD_TERMS.get("termination").Params(weight=-200.0),
+        "base_height_l2": REWARD_TERMS.get("base_height_l2").Params(
+            weight=-1.0, target=0.3, weight_ramp_steps=(10, 30)
+        ),
+    }
+    manager = RewardManager(table, num_envs=2, dt=0.02, device=torch.device("cpu"))
+    data = make_data(terminated=torch.tensor([True, False]), base_height=torch.tensor([0.3, 0.2]))
+    full_height = -1.0 * 0.01 * 0.02  # (0.2 - 0.3)^2 * weight * dt
+    expected = {0: 0.0, 10: 0.0, 15: 0.25, 20: 0.5, 30: 1.0, 100: 1.0, 25: 0.75}  # 25: counter set back
+    for step, factor in expected.items():
+        manager.set_step(step)
+        total = manager.compute(data)
+        assert total.tolist() == pytest.approx([-200.0 * 0.02, factor * full_height]), step
+        assert manager.last_values["termination"][0].item() == pytest.approx(-4.0)  # no ramp: full
+    assert "from 0 at step 10 to full at step 30" in manager.table()
+
+
+def test_weight_ramp_must_be_ordered() -> None:
+    with pytest.raises(ValueError, match=r"weight_ramp_steps.*\[30, 10\]"):
+        REWARD_TERMS.get("base_height_l2").Params(weight=-1.0, weight_ramp_steps=(30, 10))
