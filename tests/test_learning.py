@@ -519,3 +519,38 @@ def test_time_budget_stops_with_a_checkpoint_and_resumes(tmp_path: Path) -> None
         export_spec=env.policy_spec(),
     )
     assert (second.first_iteration, second.next_iteration) == (1, 3)
+
+
+def test_episode_statistics_match_rsl_rl_without_a_host_sync_per_step(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The logger's deferred bookkeeping gives rsl-rl's episode returns and lengths, in rsl-rl's order,
+    and finds the finished episodes without ``nonzero()`` during the steps."""
+    from types import SimpleNamespace
+
+    from rsl_rl.utils.logger import Logger
+
+    from legged_thermal.learning.runner import _IterationLogger
+
+    args = (None, {"algorithm": {}}, {}, 5, False, 1, 0, "cpu")
+    reference, deferred = Logger(*args), _IterationLogger(*args)
+    for logger in (reference, deferred):
+        logger.writer = SimpleNamespace()  # "rank 0 with a writer" for process_env_step
+    generator = torch.Generator().manual_seed(0)
+    steps = [
+        (torch.randn(5, generator=generator), torch.rand(5, generator=generator) < 0.3) for _ in range(40)
+    ]
+    for rewards, dones in steps:
+        reference.process_env_step(rewards, dones.float(), {"log": {}})
+    with monkeypatch.context() as patch:
+        patch.setattr(torch.Tensor, "nonzero", lambda *a, **k: pytest.fail("nonzero() in a step"))
+        for rewards, dones in steps:
+            deferred.process_env_step(rewards, dones.float(), {"log": {}})
+    assert len(deferred.rewbuffer) == 0  # nothing reaches the host before the iteration is logged
+    deferred._flush_episode_ends()
+    assert len(reference.rewbuffer) > 10
+    assert list(deferred.rewbuffer) == pytest.approx(list(reference.rewbuffer))
+    assert list(deferred.lenbuffer) == list(reference.lenbuffer)
+    assert torch.allclose(deferred.cur_reward_sum, reference.cur_reward_sum)
+    assert torch.equal(deferred.cur_episode_length, reference.cur_episode_length)
+    assert len(deferred.ep_extras) == len(reference.ep_extras) == 40

@@ -270,7 +270,13 @@ class TimeBudgetReached(Exception):
 
 class _IterationLogger(Logger):
     """rsl-rl's logger that also hands each iteration's scalars to a callback and can print one line
-    instead."""
+    instead, and that keeps the episode statistics without a host sync per step.
+
+    rsl-rl's ``process_env_step`` finds the finished episodes with ``nonzero()`` and copies their return
+    and length to the host every env step, which makes the GPU wait for the host 24 times an iteration.
+    Here each step's ends are kept on the device and handed to the same buffers once, when the iteration
+    is logged: the same episodes in the same order.
+    """
 
     def __init__(
         self,
@@ -287,11 +293,45 @@ class _IterationLogger(Logger):
         self.deadline: float | None = None
         self.last_completed: int | None = None
         """The last iteration whose update and logging finished (None before the first)."""
+        self._episode_ends: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+        """Per env step of this iteration: (done mask, return, length) of every env, on the device."""
+
+    def process_env_step(
+        self,
+        rewards: torch.Tensor,
+        dones: torch.Tensor,
+        extras: dict,
+        intrinsic_rewards: torch.Tensor | None = None,
+    ) -> None:
+        """rsl-rl's bookkeeping of one env step, with the finished episodes kept on the device."""
+        if self.writer is None or intrinsic_rewards is not None:  # no logging, or RND: rsl-rl's own
+            super().process_env_step(rewards, dones, extras, intrinsic_rewards)
+            return
+        if "episode" in extras:
+            self.ep_extras.append(extras["episode"])
+        elif "log" in extras:
+            self.ep_extras.append(extras["log"])
+        self.cur_reward_sum += rewards
+        self.cur_episode_length += 1
+        done = dones > 0
+        self._episode_ends.append((done, self.cur_reward_sum.clone(), self.cur_episode_length.clone()))
+        self.cur_reward_sum.masked_fill_(done, 0.0)
+        self.cur_episode_length.masked_fill_(done, 0.0)
+
+    def _flush_episode_ends(self) -> None:
+        """Move this iteration's finished episodes into rsl-rl's buffers (one host copy)."""
+        if not self._episode_ends:
+            return
+        done, returns, lengths = (torch.stack(column) for column in zip(*self._episode_ends, strict=True))
+        self._episode_ends.clear()
+        self.rewbuffer.extend(returns[done].cpu().tolist())  # step-major, env order: as rsl-rl adds them
+        self.lenbuffer.extend(lengths[done].cpu().tolist())
 
     def log(self, it: int, start_it: int, total_it: int, *args: Any, **kwargs: Any) -> None:
         """Log as rsl-rl does, recording every ``add_scalar``; then print and call back."""
         if self.writer is None:  # other ranks, or no log_dir: rsl-rl logs nothing either
             return
+        self._flush_episode_ends()
         writer, scalars = self.writer, {}
         add_scalar = writer.add_scalar
 
