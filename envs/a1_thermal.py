@@ -30,6 +30,7 @@ from legged_thermal.envs.randomisation import RandomisationManager
 from legged_thermal.masks import assign_rows, masked_mean
 from legged_thermal.rewards import RewardManager, StepData
 from legged_thermal.sim.a1_sim import A1Sim, quat_rotate_inverse
+from legged_thermal.sim.backend import SimBackend
 from legged_thermal.thermal import ThermalNetwork, load_thermal_params
 
 FRAME_DIM = 57
@@ -47,7 +48,7 @@ def frame_layout(joint_names: list[str]) -> list[tuple[str, int]]:
     ]
 
 
-def make_sim(backend: str, cfg: TaskConfig, num_envs: int, device: str) -> A1Sim:
+def make_sim(backend: str, cfg: TaskConfig, num_envs: int, device: str) -> SimBackend:
     """The simulator of ``backend``: ``newton`` (Warp, CPU or CUDA) or ``mujoco`` (plain MuJoCo, CPU only)."""
     if backend == "newton":
         return A1Sim(cfg.sim, num_envs, device, seed=cfg.seed)
@@ -58,7 +59,7 @@ def make_sim(backend: str, cfg: TaskConfig, num_envs: int, device: str) -> A1Sim
             raise ValueError(
                 f"the mujoco backend runs on the CPU only, got device '{device}'; use --device cpu"
             )
-        return MujocoA1Sim(cfg.sim, num_envs, "cpu", seed=cfg.seed)  # type: ignore[return-value]
+        return MujocoA1Sim(cfg.sim, num_envs, "cpu", seed=cfg.seed)
     raise ValueError(f"unknown backend '{backend}'; expected 'newton' or 'mujoco'")
 
 

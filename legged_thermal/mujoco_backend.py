@@ -52,7 +52,8 @@ def _rows(x: torch.Tensor, ids: np.ndarray, width: int) -> np.ndarray:
 
 
 class MujocoA1Sim(ContactFlags):
-    """N A1 robots on a plane in MuJoCo (C), stepped with the project's PD law.
+    """N A1 robots on a plane in MuJoCo (C), stepped with the project's PD law; a
+    :class:`legged_thermal.sim.backend.SimBackend`.
 
     Args:
         cfg: The same settings as for :class:`A1Sim` (terrain must be ``"plane"``).

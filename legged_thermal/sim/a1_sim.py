@@ -67,7 +67,8 @@ def quat_rotate_inverse(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
 
 
 class A1Sim(ContactFlags):
-    """``num_envs`` A1 robots, each in its own Newton world, stepped together.
+    """``num_envs`` A1 robots, each in its own Newton world, stepped together; a
+    :class:`legged_thermal.sim.backend.SimBackend`.
 
     Args:
         cfg: Physics, control and terrain settings.
