@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import functools
 import importlib.metadata
 import os
 import platform
@@ -22,6 +23,13 @@ def git_commit() -> str:
     """
     if os.environ.get("LEGGED_THERMAL_GIT_COMMIT"):
         return os.environ["LEGGED_THERMAL_GIT_COMMIT"]
+    return _checkout_commit()
+
+
+@functools.cache
+def _checkout_commit() -> str:
+    """The checkout's commit (``-dirty`` with uncommitted changes) or ``unknown``; asked of git once per
+    process (a benchmark records its provenance for every mode it runs)."""
     try:
         commit = subprocess.run(
             ["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
