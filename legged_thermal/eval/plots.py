@@ -401,6 +401,18 @@ def plot_jacobians(rollouts: Sequence[Rollout], threshold_N: float) -> object:
     return fig
 
 
+def file_labels(paths: Sequence[str | os.PathLike[str]], labels: Sequence[str] | None) -> list[str]:
+    """``labels``, checked to give one per file; by default the file stems (numbered if they repeat)."""
+    if labels is None:
+        stems = [Path(path).stem for path in paths]
+        if len(set(stems)) < len(stems):
+            return [f"{stem} ({i})" for i, stem in enumerate(stems)]
+        return stems
+    if len(labels) != len(paths):
+        raise ValueError(f"give one label per file: {len(paths)} files, labels {list(labels)}")
+    return list(labels)
+
+
 def make_plots(
     paths: Sequence[str | os.PathLike[str]],
     out_dir: str | os.PathLike[str],
@@ -433,12 +445,7 @@ def make_plots(
 
     if not 1 <= len(paths) <= 2:
         raise ValueError(f"give one or two telemetry files, got {len(paths)}")
-    if labels is None:
-        labels = [Path(path).stem for path in paths]
-        if len(set(labels)) < len(labels):
-            labels = [f"{label} ({i})" for i, label in enumerate(labels)]
-    if len(labels) != len(paths):
-        raise ValueError(f"give one label per file: {len(paths)} files, labels {list(labels)}")
+    labels = file_labels(paths, labels)
     rollouts = [
         load_rollout(p, label, env=env, t_start_s=t_start_s) for p, label in zip(paths, labels, strict=True)
     ]

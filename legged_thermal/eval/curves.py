@@ -1,0 +1,113 @@
+"""Training curves of one or more runs from their ``train.mcap`` (the scalars of every iteration).
+
+Usage::
+
+    python -m legged_thermal.eval.curves logs/a1_baseline/fast/train.mcap logs/a1_thermal/fast/train.mcap \
+        --labels baseline,thermal --out docs/figures/training_curves.png
+
+One panel per quantity of :data:`CURVES` over the iteration, one line per run; a quantity a run did not
+log (the thermal reward of the baseline) is left out of that run's panel. The legend gives each run's
+iterations and its wall-clock time of collection and learning (``Perf/*_time``), the card's share of a
+run that shared it included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from legged_thermal.eval.plots import file_labels
+from legged_thermal.telemetry.mcap_log import load_arrays
+
+TOPIC = "/train/scalars"
+"""The channel ``train.py`` writes every iteration's scalars to."""
+CURVES = (
+    ("Train/mean_reward", "mean episode return"),
+    ("Train/mean_episode_length", "mean episode length [steps]"),
+    ("tracking/lin_vel_xy_error", "planar tracking error [m/s]"),
+    ("Loss/hio_vel_error_mps", "HIO velocity error [m/s]"),
+    ("thermal/max_temperature_C", "max motor temperature [C]"),
+    ("reward/motor_temperature_cbf", "CBF term per step"),
+    ("Loss/learning_rate", "PPO learning rate"),
+    ("Policy/mean_std", "action noise std"),
+)
+"""(scalar, panel title) of each panel."""
+
+
+def wall_minutes(scalars: dict[str, np.ndarray]) -> float:
+    """Collection plus learning time of all logged iterations [min]."""
+    return float((scalars["Perf/collection_time"] + scalars["Perf/learning_time"]).sum() / 60.0)
+
+
+def plot_curves(
+    paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str], labels: Sequence[str] | None = None
+) -> Path:
+    """Write the training curves of the runs whose ``train.mcap`` files are ``paths`` to the PNG ``out``.
+
+    Raises:
+        TopicNotFoundError: If a file has no ``/train/scalars`` channel (not a ``train.mcap``).
+        ValueError: If no file logged any quantity of :data:`CURVES`, or the labels do not match.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    labels = file_labels(paths, labels if labels is not None else [Path(p).parent.name for p in paths])
+    runs = [load_arrays(path, TOPIC) for path in paths]
+    if not any(key in run for run in runs for key, _ in CURVES):
+        raise ValueError(f"none of {[key for key, _ in CURVES]} is in {list(map(str, paths))}")
+    columns = 4
+    rows = -(-len(CURVES) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.0 * columns, 3.0 * rows), squeeze=False)
+    for ax, (key, title) in zip(axes.flat, CURVES, strict=False):
+        for i, run in enumerate(runs):
+            if key in run:
+                ax.plot(run["t"], run[key], color=f"C{i}", linewidth=1.2)
+        if not any(key in run for run in runs):
+            ax.text(0.5, 0.5, "not logged by these runs", ha="center", va="center", transform=ax.transAxes)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("iteration")
+        ax.grid(alpha=0.3)
+        if key == "Loss/learning_rate":
+            ax.set_yscale("log")
+    for ax in list(axes.flat)[len(CURVES) :]:
+        ax.set_visible(False)
+    legend = [
+        f"{label}: {len(run['t'])} it, {wall_minutes(run):.1f} min"
+        if "Perf/collection_time" in run
+        else label
+        for run, label in zip(runs, labels, strict=True)
+    ]
+    handles = [Line2D([], [], color=f"C{i}") for i in range(len(runs))]
+    fig.legend(handles, legend, loc="upper center", ncol=min(len(runs), 2), frameon=False)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    """Command line: ``python -m legged_thermal.eval.curves RUN/train.mcap [...] --out FILE.png``."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("paths", nargs="+", help="train.mcap files of the runs")
+    parser.add_argument("--out", required=True, help="PNG file to write")
+    parser.add_argument("--labels", help="comma-separated labels (default: the run folders' names)")
+    args = parser.parse_args(argv)
+    labels = args.labels.split(",") if args.labels else None
+    if labels is not None and len(labels) != len(args.paths):
+        parser.error(f"--labels has {len(labels)} labels for {len(args.paths)} files")
+    path = plot_curves(args.paths, args.out, labels)
+    print(path)
+    return path
+
+
+if __name__ == "__main__":
+    main()

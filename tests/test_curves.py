@@ -1,0 +1,49 @@
+"""Training curves from train.mcap files written as train.py writes them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.image
+import pytest
+
+from legged_thermal.eval.curves import TOPIC, main, plot_curves, wall_minutes
+from legged_thermal.telemetry import McapWriter
+from legged_thermal.telemetry.mcap_log import TopicNotFoundError, load_arrays
+
+
+def write_run(path: Path, iterations: int, *, thermal: bool) -> Path:
+    path.parent.mkdir(parents=True)
+    with McapWriter(path) as writer:
+        for it in range(iterations):
+            scalars = {
+                "Train/mean_reward": float(it),
+                "tracking/lin_vel_xy_error": 1.0 / (1 + it),
+                "Loss/learning_rate": 1e-3,
+                "Perf/collection_time": 0.5,
+                "Perf/learning_time": 1.0,
+            }
+            if thermal:
+                scalars["reward/motor_temperature_cbf"] = -0.01 * it
+            writer.log_scalars(TOPIC, float(it), scalars)
+    return path
+
+
+def test_curves_of_two_runs(tmp_path: Path) -> None:
+    baseline = write_run(tmp_path / "baseline" / "train.mcap", 40, thermal=False)
+    thermal = write_run(tmp_path / "thermal" / "train.mcap", 20, thermal=True)
+    assert wall_minutes(load_arrays(baseline, TOPIC)) == pytest.approx(40 * 1.5 / 60.0)
+    out = main([str(baseline), str(thermal), "--out", str(tmp_path / "figs" / "curves.png")])
+    image = matplotlib.image.imread(out)
+    assert image.shape[0] > 300 and image.shape[1] > 1000
+
+
+def test_a_file_that_is_not_a_train_log_and_mismatched_labels_are_errors(tmp_path: Path) -> None:
+    other = tmp_path / "robot.mcap"
+    with McapWriter(other) as writer:
+        writer.log_scalars("/env0/joint_states", 0.0, {"q": 1.0})
+    with pytest.raises(TopicNotFoundError, match="/train/scalars"):
+        plot_curves([other], tmp_path / "x.png")
+    run = write_run(tmp_path / "run" / "train.mcap", 3, thermal=False)
+    with pytest.raises(ValueError, match="one label per file"):
+        plot_curves([run], tmp_path / "x.png", ["a", "b"])
