@@ -437,6 +437,22 @@ def test_encoder_drift_kl_measures_the_encoder_steps(encoder_lr: float) -> None:
         assert drift == pytest.approx(0.0, abs=1e-9)
 
 
+def test_encoder_steps_at_ppo_rate_unless_given_its_own() -> None:
+    """By default the encoder's Adam takes PPO's current rate (HIMLoco), so that a fine-tune at a low PPO
+    rate does not move the policy through the encoder faster than through its own steps."""
+    drifts = {}
+    for encoder_lr, ppo_lr in ((None, 1e-5), (None, 3e-4), (1e-3, 1e-5)):
+        env = FakeEnv()
+        ppo = PPOConfig(learning_rate=ppo_lr, schedule="fixed")
+        cfg = TrainConfig(ppo=ppo, hio=HIOConfig(learning_rate=encoder_lr), runner=small_cfg().runner)
+        alg = make_runner(env, cfg, None).alg
+        collect_rollout(alg, env, steps=8)
+        drifts[encoder_lr, ppo_lr] = alg.update()["hio_drift_kl"]
+        rates = {group["lr"] for group in alg.encoder.optimizer.param_groups}
+        assert rates == {ppo_lr if encoder_lr is None else encoder_lr}
+    assert drifts[None, 1e-5] < 0.1 * drifts[1e-3, 1e-5]
+
+
 def _distributed_worker(rank: int, world_size: int, port: int, out_dir: str) -> None:
     """One rank of a two-process CPU (gloo) PPO update; reports its encoder and policy parameters."""
     import os

@@ -60,7 +60,7 @@ class HIOActor(MLPModel):
         temperature: float = 3.0,
         sinkhorn_eps: float = 0.05,
         sinkhorn_iterations: int = 3,
-        encoder_learning_rate: float = 1e-3,
+        encoder_learning_rate: float | None = None,
         encoder_max_grad_norm: float = 10.0,
         velocity_obs_scale: float = 2.0,
     ) -> None:
@@ -85,7 +85,8 @@ class HIOActor(MLPModel):
             temperature: SwAV softmax temperature (scores are divided by it).
             sinkhorn_eps: Sinkhorn-Knopp regularisation.
             sinkhorn_iterations: Sinkhorn-Knopp rounds.
-            encoder_learning_rate: Encoder Adam learning rate.
+            encoder_learning_rate: Encoder Adam learning rate; None: PPO's current (adaptive) rate, which
+                :class:`~legged_thermal.learning.ppo.HIOPPO` sets before every encoder step (HIMLoco).
             encoder_max_grad_norm: Encoder gradient-norm clip.
             velocity_obs_scale: Factor from m/s to the velocity's observation units (for logging in m/s).
         """
@@ -114,6 +115,8 @@ class HIOActor(MLPModel):
             raise ValueError("HIOActor needs a distribution_cfg (PPO samples actions from it).")
         self.history_length = history_length
         self.velocity_obs_scale = velocity_obs_scale
+        self.encoder_follows_ppo_rate = encoder_learning_rate is None
+        """The encoder's learning rate is PPO's (set by HIOPPO per mini-batch), not a fixed one."""
         self.last_code: torch.Tensor | None = None
         """Encoder output [v_hat, latent] of the last forward pass (recorded with each transition)."""
         self.encoder = HIOEncoder(
@@ -127,7 +130,7 @@ class HIOActor(MLPModel):
             temperature=temperature,
             sinkhorn_eps=sinkhorn_eps,
             sinkhorn_iterations=sinkhorn_iterations,
-            learning_rate=encoder_learning_rate,
+            learning_rate=1e-3 if encoder_learning_rate is None else encoder_learning_rate,
             max_grad_norm=encoder_max_grad_norm,
         )
 

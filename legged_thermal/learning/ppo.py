@@ -203,6 +203,9 @@ class HIOPPO(PPO):
         target = observations[HIO_TARGET_KEY]
         with torch.no_grad():
             history = actor.encoder_input(observations)
+        if actor.encoder_follows_ppo_rate:  # HIMLoco: the estimator steps at PPO's adaptive rate
+            for group in actor.encoder.optimizer.param_groups:
+                group["lr"] = self.learning_rate
         losses = actor.encoder.update(
             history,
             target[:, : actor.frame_dim],

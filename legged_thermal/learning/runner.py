@@ -130,8 +130,12 @@ class HIOConfig:
     """Sinkhorn-Knopp regularisation."""
     sinkhorn_iterations: int = 3
     """Sinkhorn-Knopp rounds."""
-    learning_rate: float = 1e-3
-    """Encoder Adam learning rate (fixed; HIMLoco instead follows PPO's adaptive rate)."""
+    learning_rate: float | None = None
+    """Encoder Adam learning rate: None follows PPO's adaptive rate at every mini-batch, as HIMLoco does;
+    a number is a fixed rate. A fixed 1e-3 (the default until 2026-12-13) moved a fine-tuned policy by
+    KL 0.1-1.6 per update through the encoder alone (``Loss/hio_drift_kl``; 512 envs, CPU) while PPO's
+    rate sat at 1e-5..2e-4 for its own KL target of 0.01, and the tracking collapsed with the largest
+    drift (0.26 -> 0.41 m/s at iteration 50)."""
     max_grad_norm: float = 10.0
     """Encoder gradient-norm clip."""
     velocity_obs_scale: float = 2.0
@@ -349,11 +353,13 @@ class _IterationLogger(Logger):
                 super().log(it, start_it, total_it, *args, **kwargs)
         finally:
             del writer.add_scalar
-        if self.console == "concise":
-            print(self._line(it, start_it, total_it, scalars), flush=True)
-        self.last_completed = it
         if self.on_iteration is not None:
             self.on_iteration(it, scalars)
+        self.last_completed = it
+        # The console line last: once it is out, an interrupt saves this iteration (a signal right after
+        # the line used to find last_completed one behind)
+        if self.console == "concise":
+            print(self._line(it, start_it, total_it, scalars), flush=True)
         if self.deadline is not None and time.monotonic() > self.deadline:
             raise TimeBudgetReached(it)
 
