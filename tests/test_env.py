@@ -39,7 +39,7 @@ def test_task_files_set_the_paper_weights() -> None:
         "foot_clearance": -0.01,
         "action_rate_l2": -0.01,
         "action_smoothness_l2": -0.01,
-        "motor_temperature_cbf": 0.1,  # table 2: 2.0; lowered, see the task file and docs/RESULTS.md
+        "motor_temperature_cbf": 0.02,  # table 2: 2.0; lowered, see the task file and docs/RESULTS.md
     }
     assert baseline.rewards["motor_temperature_cbf"].weight == 0.0
     assert thermal.env.only_positive_rewards and task_config("a1_thermal_adaptive").env.only_positive_rewards

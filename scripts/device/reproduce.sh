@@ -3,7 +3,7 @@
 #                                                      # Joule coefficient on it, evaluate it
 #   bash scripts/device/reproduce.sh thermal MINUTES   # a1_thermal and a1_thermal_adaptive side by side,
 #                                                      # started from the baseline's networks; a second
-#                                                      # call continues the runs. CBF_WEIGHTS="0.1 0.05"
+#                                                      # call continues the runs. CBF_WEIGHTS="0.02 0.01"
 #                                                      # trains one a1_thermal run per weight
 # A call takes MINUTES + about 1.5 min, + 2.5 min for the kernel compile on a fresh machine, + the quick
 # evaluations (EVAL_MINUTES of walking, default 2; EVAL=0 skips them). The call limit is 10 min: 8 quick
@@ -76,10 +76,10 @@ case $stage in
     fi
     summary baseline ;;
   thermal)
-    # One a1_thermal run per CBF weight in $CBF_WEIGHTS (default: the task's 0.1) and a1_thermal_adaptive
+    # One a1_thermal run per CBF weight in $CBF_WEIGHTS (default: the task's 0.02) and a1_thermal_adaptive
     # with the first weight, started from the baseline (run names w<weight>); SCRATCH=1 adds an a1_thermal
     # run from random networks with the first weight (s<weight>), launched by torchrun. All side by side.
-    weights=(${CBF_WEIGHTS:-0.1})
+    weights=(${CBF_WEIGHTS:-0.02})
     k_args=(); [ -s "$RUNS/joule_coeff" ] && k_args=(--set "env.thermal.joule_coeff=$(cat "$RUNS/joule_coeff")")
     init=(--init-from resources/policies/a1_baseline/checkpoint.pt)
     ls "$RUNS"/a1_baseline/fast/model_*.pt >/dev/null 2>&1 && \
