@@ -79,6 +79,7 @@ case $stage in
     # One a1_thermal run per CBF weight in $CBF_WEIGHTS (default: the task's 0.02) and a1_thermal_adaptive
     # with the first weight, started from the baseline (run names w<weight>); SCRATCH=1 adds an a1_thermal
     # run from random networks with the first weight (s<weight>), launched by torchrun. All side by side.
+    # ENTROPY=0.003 sets PPO's entropy coefficient of every run (the CPU fine-tune's noise grew at 0.01).
     weights=(${CBF_WEIGHTS:-0.02})
     k_args=(); [ -s "$RUNS/joule_coeff" ] && k_args=(--set "env.thermal.joule_coeff=$(cat "$RUNS/joule_coeff")")
     init=(--init-from resources/policies/a1_baseline/checkpoint.pt)
@@ -94,7 +95,7 @@ case $stage in
       # The run from scratch goes through torchrun with one process (issue 10's single-GPU check).
       launch=python; [ "${run:0:1}" = s ] && launch="python -m torch.distributed.run --standalone --nproc_per_node=1"
       LAUNCH=$launch bash scripts/device/train.sh "$task" "$run" "$minutes" "${k_args[@]}" "${start_args[@]}" \
-        --set "rewards.motor_temperature_cbf.weight=${run:1}" &
+        --set "rewards.motor_temperature_cbf.weight=${run:1}" ${ENTROPY:+--set train.ppo.entropy_coef=$ENTROPY} &
     done
     wait
     for entry in "${runs[@]}"; do read -r task run <<< "$entry"; pack "$task" "$run"; done
