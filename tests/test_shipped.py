@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from legged_thermal.config import build
@@ -13,14 +14,19 @@ from legged_thermal.eval.policy import load_policy_for_eval
 from legged_thermal.learning.runner import INIT_FROM_LOAD_CFG, make_runner
 from legged_thermal.resources import default_policy, resource_path, shipped_policy
 
+# Each shipped policy and the band its forward speed falls in for a 1 m/s command; the thermal-aware ones
+# walk slower (docs/RESULTS.md: 0.84 and 0.87 m/s over 10 minutes).
+SHIPPED_SPEEDS = {"a1_baseline": (0.8, 1.2), "a1_thermal": (0.7, 1.1), "a1_thermal_adaptive": (0.7, 1.1)}
 
-def test_the_shipped_baseline_walks_at_the_commanded_speed() -> None:
-    path = policy_path("a1_baseline")
-    assert path == shipped_policy("a1_baseline") and path.is_file()
+
+@pytest.mark.parametrize("task", sorted(SHIPPED_SPEEDS))
+def test_a_shipped_policy_walks_near_the_commanded_speed(task: str) -> None:
+    path = policy_path(task)
+    assert path == shipped_policy(task) and path.is_file()
     assert default_policy().is_file()
     scenario = Scenario(minutes=4.0 / 60.0, num_envs=2, warmup_s=0.0)
     env, policy, spec = load_policy_for_eval(path, scenario, "cpu", backend="mujoco")
-    assert spec["task"] == "a1_baseline"
+    assert spec["task"] == task
     obs = env.get_observations()
     speeds = []
     with torch.inference_mode():
@@ -30,7 +36,8 @@ def test_the_shipped_baseline_walks_at_the_commanded_speed() -> None:
             if step >= 100:
                 speeds.append(env.sim.base_lin_vel_b[:, 0].clone())
     mean_vx = torch.stack(speeds).mean().item()
-    assert 0.8 < mean_vx < 1.2, mean_vx
+    low, high = SHIPPED_SPEEDS[task]
+    assert low < mean_vx < high, mean_vx
 
 
 def test_the_shipped_baseline_checkpoint_starts_the_thermal_task() -> None:
