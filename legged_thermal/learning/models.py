@@ -143,10 +143,16 @@ class HIOActor(MLPModel):
         self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state: HiddenState = None
     ) -> torch.Tensor:
         """MLP input [current frame, velocity estimate, latent], shape (B, frame_dim + velocity_dim +
-        latent_dim); the encoder output recorded at sampling time when ``obs`` carries it (PPO's update)."""
+        latent_dim); the encoder output recorded at sampling time when ``obs`` carries it (PPO's update),
+        re-encoded for rows whose recorded code is NaN (the mirrored samples of
+        :mod:`legged_thermal.learning.symmetry`)."""
         history = self.encoder_input(obs)
         if HIO_CODE_KEY in obs.keys():  # noqa: SIM118 (TensorDict has no plain `in`)
             code = obs[HIO_CODE_KEY]
+            missing = torch.isnan(code).any(dim=-1, keepdim=True)  # rows with no recorded code (mirrored)
+            if missing.any():
+                with torch.no_grad():
+                    code = torch.where(missing, torch.cat(self.encoder(history), dim=-1), code)
         else:
             with torch.no_grad():  # PPO must not train the encoder
                 code = torch.cat(self.encoder(history), dim=-1)

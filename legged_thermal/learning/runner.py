@@ -48,6 +48,7 @@ from legged_thermal.learning.checkpoint import (
     save_checkpoint,
 )
 from legged_thermal.learning.export import export_policy
+from legged_thermal.learning.symmetry import SymmetryConfig, symmetry_cfg
 
 __all__ = [
     "HIOConfig",
@@ -105,6 +106,8 @@ class PPOConfig:
     """Normalise advantages per mini-batch instead of per rollout."""
     optimizer: Literal["adam", "adamw", "sgd", "rmsprop"] = "adam"
     """PPO optimiser."""
+    symmetry: SymmetryConfig = field(default_factory=SymmetryConfig)
+    """Left-right mirror symmetry (rsl-rl's extension): data augmentation and/or a mirror loss."""
 
 
 @dataclass(frozen=True)
@@ -245,7 +248,8 @@ def make_train_cfg(cfg: TrainConfig) -> dict[str, Any]:
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
         "algorithm": {
             "class_name": HIO_PPO_CLASS if hio.enabled else "rsl_rl.algorithms:PPO",
-            **dataclasses.asdict(cfg.ppo),
+            **{k: v for k, v in dataclasses.asdict(cfg.ppo).items() if k != "symmetry"},
+            "symmetry_cfg": symmetry_cfg(cfg.ppo.symmetry),
         },
         "actor": actor,
         "critic": {

@@ -1,0 +1,145 @@
+"""Left-right mirror symmetry of the A1 task for rsl-rl-lib's symmetry extension (Mittal et al., ICRA 2024).
+
+:func:`mirror_a1` is the ``data_augmentation_func`` of rsl-rl's ``Symmetry``: it appends the mirror image
+(reflection in the trunk's x-z plane) of every observation and action of a mini-batch, so that PPO's
+losses see both (``use_data_augmentation``) or a mirror loss asks the policy to act as its own mirror image
+(``use_mirror_loss``). Switched on by ``train.ppo.symmetry`` (:class:`SymmetryConfig`).
+
+The mirror of one proprioceptive frame is built from the env's observation names (``policy_spec()``):
+the legs swap (FR <-> FL, RR <-> RL), hip angles, velocities and actions change sign (the A1's default hip
+angles are mirror images, -0.1 and 0.1 rad), temperatures only swap, and the lateral and yaw components
+change sign (command v_y and yaw rate, roll and yaw rates, gravity's y). The critic adds the base
+velocity and the external force, whose y components change sign. HIOPPO's extra observation keys: the HIO
+target (frame and base velocity) mirrors like the critic's start; the encoder output recorded at sampling
+time has no mirror image, so the mirrored rows carry NaN and the actor re-encodes them from the mirrored
+history (:meth:`~legged_thermal.learning.models.HIOActor.get_latent`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+
+from legged_thermal.learning.models import HIO_CODE_KEY
+from legged_thermal.learning.ppo import HIO_TARGET_KEY
+
+LEG_MIRROR = {"FR": "FL", "FL": "FR", "RR": "RL", "RL": "RR"}
+"""Leg prefixes and their mirror images."""
+NEGATED = {"command/vy", "command/yaw_rate", "base_ang_vel/x", "base_ang_vel/z", "projected_gravity/y"}
+"""Single components that change sign in the mirror."""
+HIP_SIGNED_GROUPS = {"joint_pos", "joint_vel", "last_action"}
+"""Per-joint groups whose hip entries change sign (temperatures do not)."""
+VECTOR_SIGNS = (1.0, -1.0, 1.0)
+"""Mirror of an (x, y, z) vector in the trunk frame (base velocity, external force)."""
+
+
+@dataclass(frozen=True)
+class SymmetryConfig:
+    """Mirror symmetry in PPO (rsl-rl-lib's ``symmetry_cfg``); off unless one of the two is on."""
+
+    use_data_augmentation: bool = False
+    """Append the mirrored samples to every mini-batch (policy and value losses on both)."""
+    use_mirror_loss: bool = False
+    """Add ``mirror_loss_coeff`` x the MSE between the actions on mirrored observations and the mirrored
+    actions."""
+    mirror_loss_coeff: float = 0.0
+    """Weight of the mirror loss."""
+
+    @property
+    def enabled(self) -> bool:
+        return self.use_data_augmentation or self.use_mirror_loss
+
+
+def symmetry_cfg(cfg: SymmetryConfig) -> dict[str, Any] | None:
+    """rsl-rl's ``algorithm.symmetry_cfg`` for ``cfg`` (None when off)."""
+    if not cfg.enabled:
+        return None
+    return {
+        "data_augmentation_func": "legged_thermal.learning.symmetry:mirror_a1",
+        "use_data_augmentation": cfg.use_data_augmentation,
+        "use_mirror_loss": cfg.use_mirror_loss,
+        "mirror_loss_coeff": cfg.mirror_loss_coeff,
+    }
+
+
+@cache
+def frame_mirror(names: tuple[str, ...]) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    """``(source, sign)`` with ``mirrored[i] = sign[i] * frame[source[i]]`` for a frame of these names.
+
+    Raises:
+        ValueError: A name whose mirror image is not in the frame, or a lateral quantity this table does
+            not know how to mirror.
+    """
+    index = {name: i for i, name in enumerate(names)}
+    source, sign = [], []
+    for name in names:
+        group, _, part = name.partition("/")
+        leg, _, joint = part.partition("_")
+        if leg in LEG_MIRROR:
+            partner = f"{group}/{LEG_MIRROR[leg]}_{joint}"
+            if partner not in index:
+                raise ValueError(f"observation '{name}' has no mirror image '{partner}' in the frame")
+            source.append(index[partner])
+            sign.append(-1.0 if joint == "hip" and group in HIP_SIGNED_GROUPS else 1.0)
+        elif group in {"command", "base_ang_vel", "projected_gravity"}:
+            source.append(index[name])
+            sign.append(-1.0 if name in NEGATED else 1.0)
+        else:
+            raise ValueError(
+                f"observation '{name}': no mirror rule (legs {sorted(LEG_MIRROR)} or "
+                "command / base_ang_vel / projected_gravity components)"
+            )
+    return tuple(source), tuple(sign)
+
+
+def _mirror_rows(x: torch.Tensor, source: Sequence[int], sign: Sequence[float], block: int) -> torch.Tensor:
+    """Mirror the leading ``len(source)`` columns of every ``block`` columns of ``x`` (B, k * block)."""
+    idx = torch.as_tensor(source, device=x.device)
+    sgn = torch.as_tensor(sign, device=x.device, dtype=x.dtype)
+    frames = x.reshape(x.shape[0], -1, block)
+    head = frames[..., idx] * sgn
+    return torch.cat([head, frames[..., len(source) :]], dim=-1).reshape(x.shape)
+
+
+def mirror_observations(obs: TensorDict, frame_names: Sequence[str]) -> TensorDict:
+    """The mirror image of a batch of the env's observations (and of HIOPPO's extra keys)."""
+    source, sign = frame_mirror(tuple(frame_names))
+    frame_dim = len(source)
+    critic_source = (*source, *(frame_dim + i for i in range(6)))
+    critic_sign = (*sign, *VECTOR_SIGNS, *VECTOR_SIGNS)
+    out = obs.clone()
+    out["policy"] = _mirror_rows(obs["policy"], source, sign, frame_dim)
+    if "critic" in obs.keys():  # noqa: SIM118 (TensorDict has no plain `in`)
+        critic = obs["critic"]
+        out["critic"] = _mirror_rows(critic, critic_source, critic_sign, critic.shape[1])
+    if HIO_TARGET_KEY in obs.keys():  # noqa: SIM118
+        target = obs[HIO_TARGET_KEY]
+        n = frame_dim + 3
+        out[HIO_TARGET_KEY] = _mirror_rows(target, critic_source[:n], critic_sign[:n], n)
+    if HIO_CODE_KEY in obs.keys():  # noqa: SIM118
+        out[HIO_CODE_KEY] = torch.full_like(obs[HIO_CODE_KEY], float("nan"))
+    return out
+
+
+def mirror_actions(actions: torch.Tensor, joint_names: Sequence[str]) -> torch.Tensor:
+    """The mirror image of a batch of joint actions (B, 12), joints in ``joint_names`` order."""
+    source, sign = frame_mirror(tuple(f"last_action/{joint}" for joint in joint_names))
+    return _mirror_rows(actions, source, sign, len(source))
+
+
+def mirror_a1(
+    env: Any, obs: TensorDict | None = None, actions: torch.Tensor | None = None
+) -> tuple[TensorDict | None, torch.Tensor | None]:
+    """rsl-rl's ``data_augmentation_func``: ``obs`` and ``actions`` with their mirror images appended
+    (originals first, shape 2B); either may be None."""
+    spec = env.policy_spec()
+    if obs is not None:
+        obs = torch.cat([obs, mirror_observations(obs, spec["obs_names"])], dim=0)
+    if actions is not None:
+        actions = torch.cat([actions, mirror_actions(actions, spec["joint_names"])], dim=0)
+    return obs, actions
