@@ -155,10 +155,8 @@ def test_the_joint_mirror_mirrors_the_a1_model() -> None:
             for leg in ("FR", "FL", "RR", "RL")
         }
 
-    q = torch.tensor(SPEC["default_joint_pos"], dtype=torch.float64) + 0.3 * torch.randn(
-        12, generator=torch.Generator().manual_seed(0), dtype=torch.float64
-    )
     default = torch.tensor(SPEC["default_joint_pos"], dtype=torch.float64)
+    q = default + 0.3 * torch.randn(12, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
     mirrored_q = default + mirror_actions((q - default)[None], JOINTS)[0]  # offsets mirror as actions do
     original, mirrored = feet(q), feet(mirrored_q)
     reflect = torch.tensor([1.0, -1.0, 1.0], dtype=torch.float64)

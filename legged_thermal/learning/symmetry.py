@@ -112,7 +112,7 @@ def mirror_observations(obs: TensorDict, frame_names: Sequence[str]) -> TensorDi
     frame_dim = len(source)
     critic_source = (*source, *(frame_dim + i for i in range(6)))
     critic_sign = (*sign, *VECTOR_SIGNS, *VECTOR_SIGNS)
-    out = obs.clone()
+    out = obs.copy()  # shallow: every key below gets a new tensor
     out["policy"] = _mirror_rows(obs["policy"], source, sign, frame_dim)
     if "critic" in obs.keys():  # noqa: SIM118 (TensorDict has no plain `in`)
         critic = obs["critic"]
