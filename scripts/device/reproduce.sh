@@ -5,6 +5,8 @@
 #                                                      # started from the baseline's networks; a second
 #                                                      # call continues the runs. CBF_WEIGHTS="0.02 0.01"
 #                                                      # trains one a1_thermal run per weight
+#   bash scripts/device/reproduce.sh mirror MINUTES    # both thermal tasks continued from their w0.02 runs
+#                                                      # with the mirror loss (MIRROR_COEFF, default 0.5)
 # A call takes MINUTES + about 1.5 min, + 2.5 min for the kernel compile on a fresh machine, + the quick
 # evaluations (EVAL_MINUTES of walking, default 2; EVAL=0 skips them). The call limit is 10 min: 8 quick
 # evaluations of 10 minutes side by side did not end within 3.5 min (H200, 2026-12-13).
@@ -108,5 +110,22 @@ case $stage in
       wait
     fi
     summary thermal ;;
-  *) echo "unknown stage '$stage': expected baseline or thermal"; exit 2 ;;
+  mirror)
+    # a1_thermal and a1_thermal_adaptive side by side with rsl-rl's mirror loss (coefficient $MIRROR_COEFF,
+    # default 0.5), started from the last checkpoint of each task's w0.02 run (carried in) as runs m<coeff>;
+    # CBF weight 0.02, ENTROPY as above. A second call continues them.
+    coeff=${MIRROR_COEFF:-0.5}
+    runs=("a1_thermal m$coeff" "a1_thermal_adaptive m$coeff")
+    for entry in "${runs[@]}"; do
+      read -r task run <<< "$entry"
+      start_args=(--init-from "$(ls -v "$RUNS/$task"/w0.02/model_*.pt | tail -1)")
+      ls "$RUNS/$task/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
+      bash scripts/device/train.sh "$task" "$run" "$minutes" "${start_args[@]}" \
+        --set rewards.motor_temperature_cbf.weight=0.02 ${ENTROPY:+--set train.ppo.entropy_coef=$ENTROPY} \
+        --set train.ppo.symmetry.use_mirror_loss=true --set "train.ppo.symmetry.mirror_loss_coeff=$coeff" &
+    done
+    wait
+    for entry in "${runs[@]}"; do read -r task run <<< "$entry"; pack "$task" "$run"; done
+    summary mirror ;;
+  *) echo "unknown stage '$stage': expected baseline, thermal or mirror"; exit 2 ;;
 esac
