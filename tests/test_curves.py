@@ -5,17 +5,18 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.image
+import numpy as np
 import pytest
 
-from legged_thermal.eval.curves import TOPIC, main, plot_curves, wall_minutes
+from legged_thermal.eval.curves import TOPIC, load_run, main, plot_curves, wall_minutes
 from legged_thermal.telemetry import McapWriter
 from legged_thermal.telemetry.mcap_log import TopicNotFoundError, load_arrays
 
 
-def write_run(path: Path, iterations: int, *, thermal: bool) -> Path:
-    path.parent.mkdir(parents=True)
+def write_run(path: Path, iterations: int, *, thermal: bool, start: int = 0) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
     with McapWriter(path) as writer:
-        for it in range(iterations):
+        for it in range(start, start + iterations):
             scalars = {
                 "Train/mean_reward": float(it),
                 "tracking/lin_vel_xy_error": 1.0 / (1 + it),
@@ -47,3 +48,21 @@ def test_a_file_that_is_not_a_train_log_and_mismatched_labels_are_errors(tmp_pat
     run = write_run(tmp_path / "run" / "train.mcap", 3, thermal=False)
     with pytest.raises(ValueError, match="one label per file"):
         plot_curves([run], tmp_path / "x.png", ["a", "b"])
+
+
+def test_a_run_folder_joins_the_segments_of_resumed_commands_by_iteration(tmp_path: Path) -> None:
+    run = tmp_path / "m0.2"
+    # train.py --resume names the segments of later commands train_<date>.mcap.
+    write_run(run / "train.mcap", 5, thermal=False)
+    write_run(run / "train_2026-12-14_02-27-45.mcap", 3, thermal=True, start=5)
+    scalars = load_run(run)
+    np.testing.assert_array_equal(scalars["t"], np.arange(8.0))
+    np.testing.assert_array_equal(scalars["Train/mean_reward"], np.arange(8.0))
+    cbf = scalars["reward/motor_temperature_cbf"]
+    assert np.isnan(cbf[:5]).all() and np.allclose(cbf[5:], [-0.05, -0.06, -0.07])
+    assert wall_minutes(scalars) == pytest.approx(8 * 1.5 / 60.0)
+    out = main([str(run), "--out", str(tmp_path / "curves.png")])
+    assert out.is_file()
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="without train"):
+        load_run(tmp_path / "empty")

@@ -2,8 +2,11 @@
 
 Usage::
 
-    python -m legged_thermal.eval.curves logs/a1_baseline/fast/train.mcap logs/a1_thermal/fast/train.mcap \
+    python -m legged_thermal.eval.curves logs/a1_baseline/fast/train.mcap logs/a1_thermal/fast \
         --labels baseline,thermal --out docs/figures/training_curves.png
+
+A run is named by its ``train.mcap`` or by its folder: a folder stands for every ``train*.mcap`` in it, the
+segments that ``train.py --resume`` adds (``train_<date>.mcap``) joined in the order of their iterations.
 
 One panel per quantity of :data:`CURVES` over the iteration, one line per run; a quantity a run did not
 log (the thermal reward of the baseline) is left out of that run's panel. The legend gives each run's
@@ -34,22 +37,47 @@ CURVES = (
     ("reward/motor_temperature_cbf", "CBF term per step"),
     ("Loss/learning_rate", "PPO learning rate"),
     ("Policy/mean_std", "action noise std"),
+    ("Loss/symmetry", "mirror loss (action MSE)"),
 )
 """(scalar, panel title) of each panel."""
 
 
 def wall_minutes(scalars: dict[str, np.ndarray]) -> float:
     """Collection plus learning time of all logged iterations [min]."""
-    return float((scalars["Perf/collection_time"] + scalars["Perf/learning_time"]).sum() / 60.0)
+    return float(np.nansum(scalars["Perf/collection_time"] + scalars["Perf/learning_time"]) / 60.0)
+
+
+def load_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """The scalars of one run: a ``train.mcap``, or a run folder's segments joined by iteration.
+
+    A quantity that one segment of a folder did not log (a setting changed on resume) is NaN there.
+
+    Raises:
+        FileNotFoundError: If a folder holds no ``train*.mcap``.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        return load_arrays(path, TOPIC)
+    segments = [load_arrays(file, TOPIC) for file in sorted(path.glob("train*.mcap"))]
+    if not segments:
+        raise FileNotFoundError(f"{path} is a folder without train*.mcap files (expected a run folder)")
+    segments.sort(key=lambda segment: segment["t"][0])
+    keys = {key for segment in segments for key in segment}
+    return {
+        key: np.concatenate([segment.get(key, np.full(len(segment["t"]), np.nan)) for segment in segments])
+        for key in sorted(keys)
+    }
 
 
 def plot_curves(
     paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str], labels: Sequence[str] | None = None
 ) -> Path:
-    """Write the training curves of the runs whose ``train.mcap`` files are ``paths`` to the PNG ``out``.
+    """Write the training curves of the runs ``paths`` (``train.mcap`` files or run folders, see
+    :func:`load_run`) to the PNG ``out``.
 
     Raises:
         TopicNotFoundError: If a file has no ``/train/scalars`` channel (not a ``train.mcap``).
+        FileNotFoundError: If a folder holds no ``train*.mcap``.
         ValueError: If no file logged any quantity of :data:`CURVES`, or the labels do not match.
     """
     import matplotlib
@@ -58,8 +86,9 @@ def plot_curves(
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    labels = file_labels(paths, labels if labels is not None else [Path(p).parent.name for p in paths])
-    runs = [load_arrays(path, TOPIC) for path in paths]
+    default = [Path(p).name if Path(p).is_dir() else Path(p).parent.name for p in paths]
+    labels = file_labels(paths, labels if labels is not None else default)
+    runs = [load_run(path) for path in paths]
     if not any(key in run for run in runs for key, _ in CURVES):
         raise ValueError(f"none of {[key for key, _ in CURVES]} is in {list(map(str, paths))}")
     columns = 4
@@ -95,15 +124,15 @@ def plot_curves(
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    """Command line: ``python -m legged_thermal.eval.curves RUN/train.mcap [...] --out FILE.png``."""
+    """Command line: ``python -m legged_thermal.eval.curves RUN/train.mcap|RUN [...] --out FILE.png``."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("paths", nargs="+", help="train.mcap files of the runs")
+    parser.add_argument("paths", nargs="+", help="train.mcap files or run folders of the runs")
     parser.add_argument("--out", required=True, help="PNG file to write")
     parser.add_argument("--labels", help="comma-separated labels (default: the run folders' names)")
     args = parser.parse_args(argv)
     labels = args.labels.split(",") if args.labels else None
     if labels is not None and len(labels) != len(args.paths):
-        parser.error(f"--labels has {len(labels)} labels for {len(args.paths)} files")
+        parser.error(f"--labels has {len(labels)} labels for {len(args.paths)} runs")
     path = plot_curves(args.paths, args.out, labels)
     print(path)
     return path
