@@ -97,10 +97,19 @@ def frame_mirror(names: tuple[str, ...]) -> tuple[tuple[int, ...], tuple[float, 
     return tuple(source), tuple(sign)
 
 
-def _mirror_rows(x: torch.Tensor, source: Sequence[int], sign: Sequence[float], block: int) -> torch.Tensor:
+@cache
+def _index_and_sign(
+    source: tuple[int, ...], sign: tuple[float, ...], device: torch.device, dtype: torch.dtype
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``source`` and ``sign`` as tensors on ``device``, made once (no host-to-device copy per mini-batch)."""
+    return torch.as_tensor(source, device=device), torch.as_tensor(sign, device=device, dtype=dtype)
+
+
+def _mirror_rows(
+    x: torch.Tensor, source: tuple[int, ...], sign: tuple[float, ...], block: int
+) -> torch.Tensor:
     """Mirror the leading ``len(source)`` columns of every ``block`` columns of ``x`` (B, k * block)."""
-    idx = torch.as_tensor(source, device=x.device)
-    sgn = torch.as_tensor(sign, device=x.device, dtype=x.dtype)
+    idx, sgn = _index_and_sign(source, sign, x.device, x.dtype)
     frames = x.reshape(x.shape[0], -1, block)
     head = frames[..., idx] * sgn
     return torch.cat([head, frames[..., len(source) :]], dim=-1).reshape(x.shape)
