@@ -15,7 +15,7 @@ from legged_thermal.learning.runner import INIT_FROM_LOAD_CFG, make_runner
 from legged_thermal.resources import default_policy, resource_path, shipped_policy
 
 # Each shipped policy and the band its forward speed falls in for a 1 m/s command (docs/RESULTS.md, 30-minute
-# runs: 0.98, 0.98 and 0.93 m/s); the thermal-aware bands are wider, the bands only catch a policy that
+# runs: 0.98 m/s each); the thermal-aware bands are wider, the bands only catch a policy that
 # stands, trots in place or runs away.
 SHIPPED_SPEEDS = {"a1_baseline": (0.8, 1.2), "a1_thermal": (0.7, 1.1), "a1_thermal_adaptive": (0.7, 1.1)}
 
