@@ -58,10 +58,10 @@ def load_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     path = Path(path)
     if not path.is_dir():
         return load_arrays(path, TOPIC)
-    segments = [load_arrays(file, TOPIC) for file in sorted(path.glob("train*.mcap"))]
+    segments = [load_arrays(file, TOPIC) for file in path.glob("train*.mcap")]
     if not segments:
         raise FileNotFoundError(f"{path} is a folder without train*.mcap files (expected a run folder)")
-    segments.sort(key=lambda segment: segment["t"][0])
+    segments.sort(key=lambda segment: segment["t"][0])  # by iteration, whatever the file names say
     keys = {key for segment in segments for key in segment}
     return {
         key: np.concatenate([segment.get(key, np.full(len(segment["t"]), np.nan)) for segment in segments])
