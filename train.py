@@ -37,7 +37,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "same observations (e.g. a1_thermal from an a1_baseline policy), with its optimiser states; the "
         "iteration count starts at 0, the randomisation curriculum goes on from the checkpoint's iteration",
     )
-    parser.add_argument("--preset", choices=preset_names(), help="training preset layered over the task")
+    parser.add_argument(
+        "--preset",
+        action="append",
+        default=[],
+        choices=preset_names(),
+        help="training preset layered over the task; repeat to layer several in order (e.g. --preset fast "
+        "--preset fast_thermal)",
+    )
     parser.add_argument("--config", action="append", default=[], help="extra TOML file layered over the task")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="config override, VALUE as TOML"

@@ -39,7 +39,8 @@ def rank() -> int:
 
 
 def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:
-    """The task's TOML files, then ``--config`` files, then the flags and ``--set`` overrides."""
+    """The task's TOML files, then the ``--preset`` files in order, then ``--config`` files, then the flags
+    and ``--set`` overrides."""
     overrides = [f'task="{args.task}"']
     if args.num_envs is not None:
         overrides.append(f"env.num_envs={args.num_envs}")
@@ -49,8 +50,8 @@ def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:
         overrides.append(f"seed={args.seed}")
     if args.max_iterations is not None:
         overrides.append(f"train.runner.max_iterations={args.max_iterations}")
-    preset = [PRESET_DIR / f"{args.preset}.toml"] if args.preset else []
-    files = [*TASKS.get(args.task).files(), *preset, *args.config]
+    presets = [PRESET_DIR / f"{name}.toml" for name in args.preset]
+    files = [*TASKS.get(args.task).files(), *presets, *args.config]
     cfg = build(TaskConfig, files, [*overrides, *args.set])
     # One seed for env and learner; each torchrun rank simulates other envs (rsl-rl adds the rank itself).
     return replace_config(cfg, [f"train.runner.seed={cfg.seed}", f"seed={cfg.seed + rank()}"])

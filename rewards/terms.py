@@ -171,12 +171,25 @@ class MotorTemperatureCBF(RewardTerm):
         return torch.sum(torch.clamp(barrier, max=0.0), dim=1)
 
 
+@dataclass(frozen=True)
+class TorquesParams(RewardParams):
+    joints: tuple[int, ...] = ()
+    """Indices of the joints summed, in the sim's joint order (FR, FL, RR, RL x hip, thigh, calf; the
+    calves are 2, 5, 8, 11); empty: all."""
+
+
 @REWARD_TERMS.register("torques_l2")
 class TorquesL2(RewardTerm):
-    """||tau||^2 [Nm^2]: a generic effort penalty, off by default (not in the paper)."""
+    """||tau||^2 over ``joints`` [Nm^2]: a generic effort penalty, off by default (not in the paper)."""
+
+    Params = TorquesParams
+    params: TorquesParams
 
     def __call__(self, data: StepData) -> torch.Tensor:
-        return torch.sum(torch.square(data.joint_torque), dim=1)
+        torque = data.joint_torque
+        if self.params.joints:
+            torque = torque[:, list(self.params.joints)]
+        return torch.sum(torch.square(torque), dim=1)
 
 
 @dataclass(frozen=True)

@@ -125,11 +125,28 @@ def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
         build(Outer, [write(tmp_path, "name = ")])
 
 
-@pytest.mark.parametrize("preset", ["fast", "fast_light", "paper"])
-def test_presets_resolve_over_every_task(preset: str) -> None:
+@pytest.mark.parametrize("presets", [["fast"], ["fast_light"], ["paper"], ["fast", "fast_thermal"]])
+def test_presets_resolve_over_every_task(presets: list[str]) -> None:
     from legged_thermal.envs.config import TaskConfig
     from legged_thermal.envs.tasks import PRESET_DIR, TASKS
 
     for task in TASKS.names():
-        cfg = build(TaskConfig, [*TASKS.get(task).files(), PRESET_DIR / f"{preset}.toml"])
+        cfg = build(TaskConfig, [*TASKS.get(task).files(), *(PRESET_DIR / f"{p}.toml" for p in presets)])
         assert cfg.env.num_envs == 8192 and cfg.train.runner.max_iterations >= 400
+
+
+def test_train_layers_repeated_presets_in_order() -> None:
+    import argparse
+
+    from legged_thermal.train import resolve_config
+
+    args = argparse.Namespace(
+        task="a1_thermal", num_envs=None, seed=None, max_iterations=None, config=[], set=[],
+        preset=["fast", "fast_thermal"],
+    )  # fmt: skip
+    cfg = resolve_config(args, "cuda")
+    assert cfg.env.randomisation_ramp_steps == 4800  # from fast
+    assert cfg.rewards["motor_temperature_cbf"].weight_ramp_steps == (6000, 9600)  # fast_thermal over fast
+    assert cfg.train.ppo.symmetry.use_mirror_loss and cfg.rewards["track_lin_vel_xy_exp"].weight == 2.0
+    fast_only = resolve_config(argparse.Namespace(**{**vars(args), "preset": ["fast"]}), "cuda")
+    assert fast_only.rewards["motor_temperature_cbf"].weight_ramp_steps == (2400, 4800)

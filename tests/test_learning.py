@@ -21,7 +21,7 @@ from legged_thermal.learning.checkpoint import (
 from legged_thermal.learning.export import export_policy, load_exported_policy
 from legged_thermal.learning.hio import HIOEncoder, sinkhorn_knopp
 from legged_thermal.learning.models import HIO_CODE_KEY
-from legged_thermal.learning.ppo import HIO_TARGET_KEY, HIOPPO
+from legged_thermal.learning.ppo import HIO_TARGET_KEY, HIOPPO, tf32_matmul
 from legged_thermal.learning.runner import (
     HIOConfig,
     PPOConfig,
@@ -280,6 +280,19 @@ def test_hio_losses_decrease_on_fixed_batch() -> None:
     assert losses[-1]["vel_mse"] < 0.5 * losses[0]["vel_mse"]
     assert losses[-1]["swap"] < losses[0]["swap"] - 0.01
     assert all(p.grad is None for p in encoder.parameters())  # no stale gradients for PPO to clip/reduce
+
+
+def test_tf32_matmul_is_set_inside_the_block_only() -> None:
+    matmul = torch.backends.cuda.matmul
+    before = matmul.fp32_precision
+    with tf32_matmul(True):
+        assert matmul.fp32_precision == "tf32"
+    assert matmul.fp32_precision == before
+    with tf32_matmul(False):
+        assert matmul.fp32_precision == before
+    with pytest.raises(RuntimeError), tf32_matmul(True):
+        raise RuntimeError("restored on errors too")
+    assert matmul.fp32_precision == before
 
 
 def test_sinkhorn_codes_have_balanced_marginals() -> None:

@@ -89,6 +89,14 @@ def test_penalties() -> None:
     assert term("base_height_l2", target=0.30)(data).tolist() == pytest.approx([0.0025, 0.0])
 
 
+def test_torques_l2_sums_the_selected_joints() -> None:
+    torque = torch.arange(24.0).reshape(2, 12)
+    data = make_data(joint_torque=torque)
+    assert term("torques_l2")(data).tolist() == pytest.approx(torque.square().sum(1).tolist())
+    calves = [2.0**2 + 5.0**2 + 8.0**2 + 11.0**2, 14.0**2 + 17.0**2 + 20.0**2 + 23.0**2]
+    assert term("torques_l2", joints=(2, 5, 8, 11))(data).tolist() == pytest.approx(calves)
+
+
 def test_foot_clearance_weights_height_error_by_foot_speed() -> None:
     foot_pos = torch.full((2, 4, 3), -0.2)
     foot_pos[0, 0, 2] = -0.3  # FR foot 10 cm below the target, moving at 0.5 m/s

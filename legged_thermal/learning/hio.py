@@ -216,7 +216,7 @@ class HIOEncoder(nn.Module):
         next_velocity: torch.Tensor,
         *,
         reduce_grads: GradReducer | None = None,
-    ) -> dict[str, float]:
+    ) -> dict[str, torch.Tensor]:
         """Run one Adam step on ``vel_mse + swap``.
 
         Args:
@@ -226,7 +226,8 @@ class HIOEncoder(nn.Module):
             reduce_grads: Multi-GPU gradient averaging, called between backward and clipping; None on one GPU.
 
         Returns:
-            The losses of this batch as floats (``vel_mse``, ``swap``, ``vel_error``), before the step.
+            The losses of this batch (``vel_mse``, ``swap``, ``vel_error``), before the step, as detached 0-d
+            tensors on the batch's device: reading them is left to the caller (a host sync each).
         """
         with torch.no_grad():  # keep the prototypes on the unit sphere, as HIMLoco does
             self.prototypes.copy_(F.normalize(self.prototypes, p=2.0, dim=-1))
@@ -239,4 +240,4 @@ class HIOEncoder(nn.Module):
         self.optimizer.step()
         # Leave no gradients behind: PPO clips and all-reduces actor.parameters(), which include these
         self.optimizer.zero_grad(set_to_none=True)
-        return {name: float(value.item()) for name, value in losses.items()}
+        return {name: value.detach() for name, value in losses.items()}

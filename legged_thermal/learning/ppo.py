@@ -15,9 +15,10 @@ mini-batch (HIMLoco does not all-reduce them either).
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 from collections import defaultdict
-from collections.abc import Callable, Generator, Iterable
+from collections.abc import Callable, Generator, Iterable, Iterator
 from itertools import chain
 
 import torch
@@ -35,6 +36,21 @@ HIO_TARGET_KEY = "hio_target"
 
 CRITIC_PRE_RESET_KEY = "critic_pre_reset"
 """``extras`` key of the critic observation computed before this step's resets, shape (N, critic_dim)."""
+
+
+@contextlib.contextmanager
+def tf32_matmul(enabled: bool) -> Iterator[None]:
+    """Let float32 CUDA matmuls use TF32 tensor cores inside the block (no effect on a CPU); restores the
+    previous setting after it. Used around the network update only: the env's torch math (the thermal
+    network's integration, whose increments are small differences of temperatures) must stay float32."""
+    matmul = torch.backends.cuda.matmul
+    previous = matmul.fp32_precision
+    if enabled:
+        matmul.fp32_precision = "tf32"
+    try:
+        yield
+    finally:
+        matmul.fp32_precision = previous
 
 
 class HIORolloutStorage(RolloutStorage):
@@ -90,6 +106,7 @@ class HIOPPO(PPO):
         *,
         optimizer: str = "adam",
         learning_rate: float = 0.001,
+        tf32_update: bool = False,
         **kwargs,
     ) -> None:
         """Build PPO, then swap in the HIO storage and an optimiser without the encoder.
@@ -100,6 +117,7 @@ class HIOPPO(PPO):
             storage: rsl-rl's storage; replaced by an :class:`HIORolloutStorage` of the same size.
             optimizer: PPO optimiser name (as in rsl-rl).
             learning_rate: PPO learning rate.
+            tf32_update: Run the update's float32 matmuls on TF32 tensor cores (see :func:`tf32_matmul`).
             **kwargs: Every other :class:`rsl_rl.algorithms.PPO` argument.
         """
         if not isinstance(actor, HIOActor):
@@ -117,7 +135,8 @@ class HIOPPO(PPO):
             chain(self._raw_actor.policy_parameters(), self._raw_critic.parameters()), lr=learning_rate
         )  # type: ignore[operator]
         self.storage.on_mini_batch = self._update_encoder
-        self._hio_sums: dict[str, float] = defaultdict(float)
+        self.tf32_update = tf32_update
+        self._hio_sums: dict[str, torch.Tensor | float] = defaultdict(float)
         self._hio_updates = 0
         self._last_observations: TensorDict | None = None
         """The last mini-batch's observations, for :meth:`_encoder_drift_kl`."""
@@ -150,13 +169,13 @@ class HIOPPO(PPO):
         """PPO update with one encoder step per mini-batch; returns PPO's and the HIO losses."""
         self._hio_sums = defaultdict(float)
         self._hio_updates = 0
-        loss_dict = super().update()
+        with tf32_matmul(self.tf32_update):
+            loss_dict = super().update()
         count = max(self._hio_updates, 1)
-        loss_dict["hio_vel_mse"] = self._hio_sums["vel_mse"] / count
-        loss_dict["hio_swap"] = self._hio_sums["swap"] / count
-        loss_dict["hio_vel_error_mps"] = (
-            self._hio_sums["vel_error"] / count / self._raw_actor.velocity_obs_scale
-        )
+        means = {name: float(value) / count for name, value in self._hio_sums.items()}  # one host read each
+        loss_dict["hio_vel_mse"] = means.get("vel_mse", 0.0)
+        loss_dict["hio_swap"] = means.get("swap", 0.0)
+        loss_dict["hio_vel_error_mps"] = means.get("vel_error", 0.0) / self._raw_actor.velocity_obs_scale
         loss_dict["hio_drift_kl"] = self._encoder_drift_kl()
         return loss_dict
 

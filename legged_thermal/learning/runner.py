@@ -106,6 +106,9 @@ class PPOConfig:
     """Normalise advantages per mini-batch instead of per rollout."""
     optimizer: Literal["adam", "adamw", "sgd", "rmsprop"] = "adam"
     """PPO optimiser."""
+    tf32_update: bool = True
+    """Run the update's float32 matmuls (PPO's and the HIO encoder's, on CUDA) on TF32 tensor cores; the
+    env's torch math stays float32. Only with the HIO encoder (``HIOPPO``)."""
     symmetry: SymmetryConfig = field(default_factory=SymmetryConfig)
     """Left-right mirror symmetry (rsl-rl's extension): data augmentation and/or a mirror loss."""
 
@@ -238,6 +241,7 @@ def make_train_cfg(cfg: TrainConfig) -> dict[str, Any]:
             "encoder_max_grad_norm": hio.max_grad_norm,
             "velocity_obs_scale": hio.velocity_obs_scale,
         }
+    not_ppo_kwargs = {"symmetry"} if hio.enabled else {"symmetry", "tf32_update"}  # HIOPPO's, not PPO's
     return {
         "seed": cfg.runner.seed,
         "run_name": cfg.runner.run_name,
@@ -248,7 +252,7 @@ def make_train_cfg(cfg: TrainConfig) -> dict[str, Any]:
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
         "algorithm": {
             "class_name": HIO_PPO_CLASS if hio.enabled else "rsl_rl.algorithms:PPO",
-            **{k: v for k, v in dataclasses.asdict(cfg.ppo).items() if k != "symmetry"},
+            **{k: v for k, v in dataclasses.asdict(cfg.ppo).items() if k not in not_ppo_kwargs},
             "symmetry_cfg": symmetry_cfg(cfg.ppo.symmetry),
         },
         "actor": actor,

@@ -7,6 +7,8 @@
 #                                                      # trains one a1_thermal run per weight
 #   bash scripts/device/reproduce.sh mirror MINUTES    # both thermal tasks continued from their w0.02 runs
 #                                                      # with the mirror loss (MIRROR_COEFF, default 0.5)
+#   bash scripts/device/reproduce.sh single MINUTES    # a1_thermal from random networks in one run (presets
+#                                                      # fast + fast_thermal); a second call continues it
 # A call takes MINUTES + about 1.5 min, + 2.5 min for the kernel compile on a fresh machine, + the quick
 # evaluations (EVAL_MINUTES of walking, default 2; EVAL=0 skips them). The call limit is 10 min: 8 quick
 # evaluations of 10 minutes side by side did not end within 3.5 min (H200, 2026-12-13).
@@ -127,5 +129,17 @@ case $stage in
     wait
     for entry in "${runs[@]}"; do read -r task run <<< "$entry"; pack "$task" "$run"; done
     summary mirror ;;
-  *) echo "unknown stage '$stage': expected baseline, thermal or mirror"; exit 2 ;;
+  single)
+    # Issue 6's one run: a1_thermal (TASK) from random networks with the fast and fast_thermal presets,
+    # MINUTES of training per call; the quick evaluations as in the other stages.
+    task=${TASK:-a1_thermal}
+    bash scripts/device/train.sh "$task" single "$minutes" --preset fast_thermal
+    pack "$task" single
+    if [ "${EVAL:-1}" = 1 ]; then
+      quick_eval "$task" single walk 1.0 "${EVAL_MINUTES:-2}" &
+      quick_eval "$task" single cold 1.2 2 &
+      wait
+    fi
+    summary single ;;
+  *) echo "unknown stage '$stage': expected baseline, thermal, mirror or single"; exit 2 ;;
 esac
