@@ -28,6 +28,11 @@ quick_eval() {  # TASK RUN TAG VX MINUTES [--set ...]: endurance JSON of the run
     --num-envs 16 --vx "$4" --minutes "$5" --json "${@:6}" 2>&1 | quiet | tail -1 > "$RUNS/eval/$1-$2-$3.json"
 }
 
+quick_evals() {  # TASK RUN [--set ...]: 1 m/s walking (EVAL_MINUTES, default 2) and the cold test, in the background
+  quick_eval "$1" "$2" walk 1.0 "${EVAL_MINUTES:-2}" "${@:3}" &
+  quick_eval "$1" "$2" cold 1.2 2 "${@:3}" &
+}
+
 pack() {  # TASK RUN: the run folder with its last checkpoint only, and its console log
   local last
   last=$(ls -v "$RUNS/$1/$2"/model_*.pt | tail -1)
@@ -74,8 +79,7 @@ case $stage in
     echo "$k" > "$RUNS/joule_coeff"; echo "joule_coeff: $k"
     pack a1_baseline fast; cp "$RUNS/calibrate.json" "$OUT/"
     if [ "${EVAL:-1}" = 1 ]; then
-      quick_eval a1_baseline fast walk 1.0 "${EVAL_MINUTES:-2}" --set "env.thermal.joule_coeff=$k" &
-      quick_eval a1_baseline fast cold 1.2 2 --set "env.thermal.joule_coeff=$k" &
+      quick_evals a1_baseline fast --set "env.thermal.joule_coeff=$k"
       wait
     fi
     summary baseline ;;
@@ -106,8 +110,7 @@ case $stage in
     if [ "${EVAL:-1}" = 1 ]; then
       for entry in "${runs[@]}"; do
         read -r task run <<< "$entry"
-        quick_eval "$task" "$run" walk 1.0 "${EVAL_MINUTES:-2}" "${k_args[@]}" &
-        quick_eval "$task" "$run" cold 1.2 2 "${k_args[@]}" &
+        quick_evals "$task" "$run" "${k_args[@]}"
       done
       wait
     fi
@@ -136,8 +139,7 @@ case $stage in
     bash scripts/device/train.sh "$task" single "$minutes" --preset fast_thermal
     pack "$task" single
     if [ "${EVAL:-1}" = 1 ]; then
-      quick_eval "$task" single walk 1.0 "${EVAL_MINUTES:-2}" &
-      quick_eval "$task" single cold 1.2 2 &
+      quick_evals "$task" single
       wait
     fi
     summary single ;;
