@@ -7,6 +7,7 @@ weights (table 2) make penalties negative.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import torch
 
@@ -178,6 +179,13 @@ class TorquesParams(RewardParams):
     calves are 2, 5, 8, 11); empty: all."""
 
 
+@cache
+def _joint_index(joints: tuple[int, ...], device: torch.device) -> torch.Tensor:
+    """``joints`` as an index tensor on ``device``, made once: indexing with the tuple itself copies it to
+    the device on every step, and that copy makes the host wait for the GPU."""
+    return torch.as_tensor(joints, device=device)
+
+
 @REWARD_TERMS.register("torques_l2")
 class TorquesL2(RewardTerm):
     """||tau||^2 over ``joints`` [Nm^2]: a generic effort penalty, off by default (not in the paper)."""
@@ -188,7 +196,7 @@ class TorquesL2(RewardTerm):
     def __call__(self, data: StepData) -> torch.Tensor:
         torque = data.joint_torque
         if self.params.joints:
-            torque = torque[:, list(self.params.joints)]
+            torque = torque.index_select(1, _joint_index(self.params.joints, torque.device))
         return torch.sum(torch.square(torque), dim=1)
 
 
