@@ -9,6 +9,10 @@
 #                                                      # with the mirror loss (MIRROR_COEFF, default 0.5)
 #   bash scripts/device/reproduce.sh single MINUTES    # a1_thermal from random networks in one run (presets
 #                                                      # fast + fast_thermal); a second call continues it
+#   bash scripts/device/reproduce.sh cool MINUTES      # a1_thermal from the shipped baseline with the CBF term,
+#                                                      # the mirror loss and no curricula (run "cool")
+#   bash scripts/device/reproduce.sh track MINUTES     # from cool, side by side, one run per VARIANTS entry:
+#                                                      # tracking weight and calf torque terms (issue 8)
 # A call takes MINUTES + about 1.5 min, + 2.5 min for the kernel compile on a fresh machine, + the quick
 # evaluations (EVAL_MINUTES of walking, default 2; EVAL=0 skips them). The call limit is 10 min: 8 quick
 # evaluations of 10 minutes side by side did not end within 3.5 min (H200, 2026-12-13).
@@ -143,5 +147,36 @@ case $stage in
       wait
     fi
     summary single ;;
-  *) echo "unknown stage '$stage': expected baseline, thermal, mirror or single"; exit 2 ;;
+  cool|track)
+    # Issue 8 on the GPU alone. cool: a1_thermal from the shipped baseline's checkpoint with CBF 0.02, the
+    # mirror loss 0.2 and entropy 0.003 (the thermal and mirror stages in one run) and without the fast
+    # preset's curricula (randomisation and CBF ramps), which are for runs from random networks.
+    # track: side by side from cool's last checkpoint, one run per entry NAME:TRACKING:TORQUE:JOINTS of
+    # VARIANTS: tracking weight TRACKING (ft12's 2.0), `torques_l2` at weight TORQUE over the joints
+    # JOINTS (sim order, calves 2,5,8,11; empty = all). A second call of either continues its runs.
+    ft_args=(--set rewards.motor_temperature_cbf.weight=0.02 --set 'rewards.motor_temperature_cbf.weight_ramp_steps=[0,0]'
+      --set env.randomisation_ramp_steps=0 --set train.ppo.entropy_coef=0.003
+      --set train.ppo.symmetry.use_mirror_loss=true --set train.ppo.symmetry.mirror_loss_coeff=0.2)
+    if [ "$stage" = cool ]; then
+      variants=("cool:1.0:0:"); init=resources/policies/a1_baseline/checkpoint.pt
+    else
+      read -r -a variants <<< "${VARIANTS:-t2:2.0:0: t2c:2.0:-0.002:2,5,8,11 t2r:2.0:-0.003:8,11}"
+      init=$(ls -v "$RUNS"/a1_thermal/cool/model_*.pt | tail -1)
+    fi
+    runs=()
+    for v in "${variants[@]}"; do
+      IFS=: read -r run tracking torque joints <<< "$v"; runs+=("a1_thermal $run")
+      start_args=(--init-from "$init"); ls "$RUNS/a1_thermal/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
+      bash scripts/device/train.sh a1_thermal "$run" "$minutes" "${start_args[@]}" "${ft_args[@]}" \
+        --set "rewards.track_lin_vel_xy_exp.weight=$tracking" --set "rewards.torques_l2.weight=$torque" \
+        --set "rewards.torques_l2.joints=[$joints]" &
+    done
+    wait
+    for entry in "${runs[@]}"; do read -r task run <<< "$entry"; pack "$task" "$run"; done
+    if [ "${EVAL:-1}" = 1 ]; then
+      for entry in "${runs[@]}"; do read -r task run <<< "$entry"; quick_evals "$task" "$run"; done
+      wait
+    fi
+    summary "$stage" ;;
+  *) echo "unknown stage '$stage': expected baseline, thermal, mirror, single, cool or track"; exit 2 ;;
 esac
