@@ -136,17 +136,20 @@ def test_presets_resolve_over_every_task(presets: list[str]) -> None:
 
 
 def test_train_layers_repeated_presets_in_order() -> None:
-    import argparse
+    import importlib.util
 
     from legged_thermal.train import resolve_config
 
-    args = argparse.Namespace(
-        task="a1_thermal", num_envs=None, seed=None, max_iterations=None, config=[], set=[],
-        preset=["fast", "fast_thermal"],
-    )  # fmt: skip
+    # train.py's own parser (a top-level script, loaded by path): --preset repeats and keeps its order.
+    spec = importlib.util.spec_from_file_location("train_script", Path(__file__).parents[1] / "train.py")
+    assert spec is not None and spec.loader is not None
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    args = script.parse_args(["--task", "a1_thermal", "--preset", "fast", "--preset", "fast_thermal"])
+    assert args.preset == ["fast", "fast_thermal"]
     cfg = resolve_config(args, "cuda")
     assert cfg.env.randomisation_ramp_steps == 4800  # from fast
     assert cfg.rewards["motor_temperature_cbf"].weight_ramp_steps == (6000, 9600)  # fast_thermal over fast
     assert cfg.train.ppo.symmetry.use_mirror_loss and cfg.rewards["track_lin_vel_xy_exp"].weight == 2.0
-    fast_only = resolve_config(argparse.Namespace(**{**vars(args), "preset": ["fast"]}), "cuda")
+    fast_only = resolve_config(script.parse_args(["--task", "a1_thermal", "--preset", "fast"]), "cuda")
     assert fast_only.rewards["motor_temperature_cbf"].weight_ramp_steps == (2400, 4800)
