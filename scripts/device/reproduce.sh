@@ -39,7 +39,7 @@ quick_evals() {  # TASK RUN [--set ...]: 1 m/s walking (EVAL_MINUTES, default 2)
 
 pack() {  # TASK RUN: the run folder with its last checkpoint only, and its console log
   local last
-  last=$(ls -v "$RUNS/$1/$2"/model_*.pt | tail -1)
+  last=$(last_checkpoint "$1" "$2")
   tar -cf "$OUT/$1-$2.tar" -C "$RUNS/$1" --exclude='model_*.pt' "$2" "$2.log"
   tar -rf "$OUT/$1-$2.tar" -C "$RUNS/$1" "$2/$(basename "$last")"
   gzip -f "$OUT/$1-$2.tar"
@@ -95,15 +95,14 @@ case $stage in
     weights=(${CBF_WEIGHTS:-0.02})
     k_args=(); [ -s "$RUNS/joule_coeff" ] && k_args=(--set "env.thermal.joule_coeff=$(cat "$RUNS/joule_coeff")")
     init=(--init-from resources/policies/a1_baseline/checkpoint.pt)
-    ls "$RUNS"/a1_baseline/fast/model_*.pt >/dev/null 2>&1 && \
-      init=(--init-from "$(ls -v "$RUNS"/a1_baseline/fast/model_*.pt | tail -1)")
+    last_checkpoint a1_baseline fast >/dev/null && init=(--init-from "$(last_checkpoint a1_baseline fast)")
     runs=(); for w in "${weights[@]}"; do runs+=("a1_thermal w$w"); done
     runs+=("a1_thermal_adaptive w${weights[0]}")
     [ "${SCRATCH:-0}" = 1 ] && runs+=("a1_thermal s${weights[0]}")
     for entry in "${runs[@]}"; do
       read -r task run <<< "$entry"
       start_args=(); [ "${run:0:1}" = w ] && start_args=("${init[@]}")
-      ls "$RUNS/$task/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
+      last_checkpoint "$task" "$run" >/dev/null && start_args=()
       # The run from scratch goes through torchrun with one process (issue 10's single-GPU check).
       launch=python; [ "${run:0:1}" = s ] && launch="python -m torch.distributed.run --standalone --nproc_per_node=1"
       LAUNCH=$launch bash scripts/device/train.sh "$task" "$run" "$minutes" "${k_args[@]}" "${start_args[@]}" \
@@ -127,8 +126,8 @@ case $stage in
     runs=("a1_thermal m$coeff" "a1_thermal_adaptive m$coeff")
     for entry in "${runs[@]}"; do
       read -r task run <<< "$entry"
-      start_args=(--init-from "$(ls -v "$RUNS/$task"/w0.02/model_*.pt | tail -1)")
-      ls "$RUNS/$task/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
+      start_args=(--init-from "$(last_checkpoint "$task" w0.02)")
+      last_checkpoint "$task" "$run" >/dev/null && start_args=()
       bash scripts/device/train.sh "$task" "$run" "$minutes" "${start_args[@]}" \
         --set rewards.motor_temperature_cbf.weight=0.02 ${ENTROPY:+--set train.ppo.entropy_coef=$ENTROPY} \
         --set train.ppo.symmetry.use_mirror_loss=true --set "train.ppo.symmetry.mirror_loss_coeff=$coeff" &
@@ -161,12 +160,12 @@ case $stage in
       variants=("cool:1.0:0:"); init=resources/policies/a1_baseline/checkpoint.pt
     else
       read -r -a variants <<< "${VARIANTS:-t2:2.0:0: t2c:2.0:-0.002:2,5,8,11 t2r:2.0:-0.003:8,11}"
-      init=$(ls -v "$RUNS"/a1_thermal/cool/model_*.pt | tail -1)
+      init=$(last_checkpoint a1_thermal cool)
     fi
     runs=()
     for v in "${variants[@]}"; do
       IFS=: read -r run tracking torque joints <<< "$v"; runs+=("a1_thermal $run")
-      start_args=(--init-from "$init"); ls "$RUNS/a1_thermal/$run"/model_*.pt >/dev/null 2>&1 && start_args=()
+      start_args=(--init-from "$init"); last_checkpoint a1_thermal "$run" >/dev/null && start_args=()
       bash scripts/device/train.sh a1_thermal "$run" "$minutes" "${start_args[@]}" "${ft_args[@]}" \
         --set "rewards.track_lin_vel_xy_exp.weight=$tracking" --set "rewards.torques_l2.weight=$torque" \
         --set "rewards.torques_l2.joints=[$joints]" &

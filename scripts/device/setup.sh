@@ -20,3 +20,5 @@ if [ -z "${LT_SETUP_DONE:-}" ]; then
   export LT_SETUP_DONE=1
 fi
 quiet() { grep -v -E '^Module |^Warp |^   |took [0-9.]+ ms|Storing git diff' ; }
+# The newest checkpoint of run TASK RUN under $RUNS (the empty string and status 1 when it has none).
+last_checkpoint() { ls -v "$RUNS/$1/$2"/model_*.pt 2>/dev/null | tail -1 | grep . ; }

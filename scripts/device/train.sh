@@ -5,8 +5,7 @@
 # --nproc_per_node=1" (torchrun).
 source scripts/device/setup.sh
 task=$1; run=$2; minutes=$3; shift 3
-dir="$RUNS/$task/$run"
-resume=""; ls "$dir"/model_*.pt >/dev/null 2>&1 && resume="--resume"
+resume=""; last_checkpoint "$task" "$run" >/dev/null && resume="--resume"
 mkdir -p "$RUNS/$task"
 ${LAUNCH:-python} train.py --task "$task" --preset fast --run-name "$run" --log-root "$RUNS" $resume \
   --max-iterations 5000 --set "train.runner.max_minutes=$minutes" "$@" 2>&1 | quiet >> "$RUNS/$task/$run.log"
