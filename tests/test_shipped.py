@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import shutil
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -11,6 +15,8 @@ from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import TASKS
 from legged_thermal.eval.endurance import Scenario, policy_path
 from legged_thermal.eval.policy import load_policy_for_eval
+from legged_thermal.learning import rebuild
+from legged_thermal.learning.checkpoint import SpecMismatchError, load_checkpoint
 from legged_thermal.learning.runner import INIT_FROM_LOAD_CFG, make_runner
 from legged_thermal.resources import default_policy, resource_path, shipped_policy
 
@@ -58,3 +64,44 @@ def test_the_shipped_baseline_checkpoint_starts_the_thermal_task() -> None:
     history = env.get_observations()["policy"] + 0.1 * torch.randn(2, 342)
     with torch.no_grad():
         torch.testing.assert_close(actor(history), exported(history))
+
+
+def test_a_checkpoint_rebuilt_from_the_thermal_export_acts_as_the_export(tmp_path: Path) -> None:
+    """``python -m legged_thermal.learning.rebuild``: the shipped a1_thermal export with the baseline's
+    critic, noise and optimisers loads as ``--init-from`` does and acts exactly as the export, not
+    as the donor."""
+    donor_path = resource_path("policies", "a1_baseline", "checkpoint.pt")
+    out = tmp_path / "model_0.pt"
+    rebuild.main(
+        ["--policy", str(shipped_policy("a1_thermal")), "--donor", str(donor_path), "--out", str(out)]
+    )
+    donor, rebuilt = load_checkpoint(donor_path, map_location="cpu"), load_checkpoint(out)
+    assert rebuilt["iter"] == donor["iter"]
+    for key, value in donor["critic_state_dict"].items():
+        assert torch.equal(rebuilt["critic_state_dict"][key], value), key
+    cfg = build(TaskConfig, TASKS.get("a1_thermal").files(), ["env.num_envs=2"])
+    env = A1ThermalEnv(cfg, device="cpu", backend="mujoco")
+    runner = make_runner(env, cfg.train, None, "cpu")
+    runner.load(str(out), load_cfg=INIT_FROM_LOAD_CFG, ignore_spec_keys=("task",))
+    runner.alg.eval_mode()
+    actor = runner.alg.get_policy().as_jit().eval()
+    history = env.get_observations()["policy"] + 0.1 * torch.randn(2, 342)
+    with torch.no_grad():
+        actions = actor(history)
+        torch.testing.assert_close(actions, torch.jit.load(str(shipped_policy("a1_thermal")))(history))
+        assert not torch.allclose(actions, torch.jit.load(str(shipped_policy("a1_baseline")))(history))
+
+    noisy = rebuild.rebuild_checkpoint(shipped_policy("a1_thermal"), donor, std=0.3)
+    assert torch.equal(noisy["actor_state_dict"]["distribution.std_param"], torch.full((12,), 0.3))
+    with pytest.raises(ValueError, match="std must be a positive"):
+        rebuild.rebuild_checkpoint(shipped_policy("a1_thermal"), donor, std=0.0)
+
+
+def test_rebuilding_from_an_export_for_other_observations_names_the_difference(tmp_path: Path) -> None:
+    policy = shipped_policy("a1_thermal")
+    shutil.copy(policy, tmp_path / "policy.pt")
+    spec = json.loads(policy.with_name("policy.json").read_text())
+    (tmp_path / "policy.json").write_text(json.dumps({**spec, "history_length": 5}))
+    donor = load_checkpoint(resource_path("policies", "a1_baseline", "checkpoint.pt"), map_location="cpu")
+    with pytest.raises(SpecMismatchError, match="history_length: stored 6 != expected 5"):
+        rebuild.rebuild_checkpoint(tmp_path / "policy.pt", donor)

@@ -1,0 +1,107 @@
+"""Rebuild a training checkpoint from an exported policy, to fine-tune a shipped policy that has none.
+
+    python -m legged_thermal.learning.rebuild --policy resources/policies/a1_thermal/policy.pt \\
+        --donor resources/policies/a1_baseline/checkpoint.pt --out logs/a1_thermal/rebuilt/model_0.pt
+    python train.py --task a1_thermal --init-from logs/a1_thermal/rebuilt/model_0.pt ...
+
+An export (:func:`~legged_thermal.learning.export.export_policy`) keeps the actor's deterministic path only:
+the observation normaliser, the HIO history encoder and the MLP head. Those come from the export; everything
+else comes from the donor, a checkpoint of the same model for the same observations: the critic, the action
+noise (``distribution.std_param``, or ``--std``), the encoder's training-only parts (target network and
+prototypes), both optimisers' states and the iteration count (which ``--init-from`` continues the
+randomisation curriculum from). The critic then values the donor's rewards, not the new task's, until the
+first updates have fitted it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+from typing import Any
+
+import torch
+
+from legged_thermal.learning.checkpoint import (
+    METADATA_KEY,
+    SpecMismatchError,
+    load_checkpoint,
+    save_checkpoint,
+    spec_differences,
+)
+from legged_thermal.learning.export import REQUIRED_SPEC_KEYS, read_policy_spec
+
+EXPORT_TO_ACTOR_PREFIX = {"history_encoder.": "encoder.history_encoder."}
+"""Export state-dict prefixes renamed in the actor's (:class:`~legged_thermal.learning.models.HIOPolicyExport`
+copies ``model.encoder.history_encoder``; ``mlp`` and ``obs_normalizer`` keep their names)."""
+
+
+def _actor_key(export_key: str) -> str:
+    for old, new in EXPORT_TO_ACTOR_PREFIX.items():
+        if export_key.startswith(old):
+            return new + export_key[len(old) :]
+    return export_key
+
+
+def rebuild_checkpoint(
+    policy_path: str | os.PathLike, donor: dict[str, Any], std: float | None = None
+) -> dict[str, Any]:
+    """The donor checkpoint with the exported policy's actor parameters (a new dict; ``donor`` is unchanged).
+
+    Args:
+        policy_path: An exported ``policy.pt`` with its ``policy.json``.
+        donor: A checkpoint dict (:func:`~legged_thermal.learning.checkpoint.load_checkpoint`) of the same
+            model for the same observations.
+        std: Action noise for every joint instead of the donor's (a positive number), or None.
+
+    Raises:
+        SpecMismatchError: The export's spec differs from the donor's, or one of its parameters has no
+            counterpart of the same shape in the donor's actor.
+        ValueError: ``std`` is not positive.
+    """
+    policy_path, spec = read_policy_spec(policy_path)
+    donor_spec = donor[METADATA_KEY].get("spec", {})
+    differences = spec_differences(donor_spec, {key: spec[key] for key in REQUIRED_SPEC_KEYS})
+    if differences:
+        raise SpecMismatchError(
+            f"{policy_path} was exported for other observations than the donor checkpoint's:\n  "
+            + "\n  ".join(differences)
+        )
+    exported = torch.jit.load(str(policy_path), map_location="cpu").state_dict()
+    rebuilt = copy.deepcopy(donor)
+    actor = rebuilt["actor_state_dict"]
+    for key, value in exported.items():
+        target = _actor_key(key)
+        if target not in actor or actor[target].shape != value.shape:
+            have = tuple(actor[target].shape) if target in actor else "missing"
+            raise SpecMismatchError(
+                f"{policy_path}: parameter '{key}' {tuple(value.shape)} has no counterpart '{target}' of "
+                f"that shape in the donor's actor ({have})"
+            )
+        actor[target] = value.to(actor[target].dtype).clone()
+    if std is not None:
+        if not std > 0:
+            raise ValueError(f"std must be a positive action noise, got {std}")
+        actor["distribution.std_param"] = torch.full_like(actor["distribution.std_param"], std)
+    rebuilt["infos"] = {"rebuilt_from": str(policy_path), "parameters_from_export": sorted(exported)}
+    return rebuilt
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--policy", required=True, help="exported policy.pt (with its policy.json)")
+    parser.add_argument(
+        "--donor", required=True, help="checkpoint of the same model (critic, noise, optimisers)"
+    )
+    parser.add_argument("--out", required=True, help="checkpoint file to write")
+    parser.add_argument("--std", type=float, help="action noise of every joint (default: the donor's)")
+    args = parser.parse_args(argv)
+    donor = load_checkpoint(args.donor, map_location="cpu")
+    out = save_checkpoint(args.out, rebuild_checkpoint(args.policy, donor, std=args.std))
+    print(f"wrote {out}: actor from {args.policy}, the rest from {args.donor}")
+
+
+if __name__ == "__main__":
+    main()
