@@ -152,7 +152,9 @@ case $stage in
     # preset's curricula (randomisation and CBF ramps), which are for runs from random networks.
     # track: side by side from cool's last checkpoint, one run per entry NAME:TRACKING:TORQUE:JOINTS of
     # VARIANTS: tracking weight TRACKING (ft12's 2.0), `torques_l2` at weight TORQUE over the joints
-    # JOINTS (sim order, calves 2,5,8,11; empty = all). A second call of either continues its runs.
+    # JOINTS (sim order, calves 2,5,8,11; empty = all). INIT=CHECKPOINT starts track from another checkpoint
+    # (e.g. one rebuilt from a shipped export, python -m legged_thermal.learning.rebuild, carried in).
+    # A second call of either continues its runs.
     ft_args=(--set rewards.motor_temperature_cbf.weight=0.02 --set 'rewards.motor_temperature_cbf.weight_ramp_steps=[0,0]'
       --set env.randomisation_ramp_steps=0 --set train.ppo.entropy_coef=0.003
       --set train.ppo.symmetry.use_mirror_loss=true --set train.ppo.symmetry.mirror_loss_coeff=0.2)
@@ -160,7 +162,7 @@ case $stage in
       variants=("cool:1.0:0:"); init=resources/policies/a1_baseline/checkpoint.pt
     else
       read -r -a variants <<< "${VARIANTS:-t2:2.0:0: t2c:2.0:-0.002:2,5,8,11 t2r:2.0:-0.003:8,11}"
-      init=$(last_checkpoint a1_thermal cool)
+      init=${INIT:-$(last_checkpoint a1_thermal cool)}
     fi
     runs=()
     for v in "${variants[@]}"; do
