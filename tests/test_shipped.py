@@ -103,5 +103,5 @@ def test_rebuilding_from_an_export_for_other_observations_names_the_difference(t
     spec = json.loads(policy.with_name("policy.json").read_text())
     (tmp_path / "policy.json").write_text(json.dumps({**spec, "history_length": 5}))
     donor = load_checkpoint(resource_path("policies", "a1_baseline", "checkpoint.pt"), map_location="cpu")
-    with pytest.raises(SpecMismatchError, match="history_length: stored 6 != expected 5"):
+    with pytest.raises(SpecMismatchError, match=r"policy\.json history_length: stored 5 != expected 6"):
         rebuild.rebuild_checkpoint(tmp_path / "policy.pt", donor)

@@ -27,9 +27,8 @@ from legged_thermal.learning.checkpoint import (
     SpecMismatchError,
     load_checkpoint,
     save_checkpoint,
-    spec_differences,
 )
-from legged_thermal.learning.export import REQUIRED_SPEC_KEYS, read_policy_spec
+from legged_thermal.learning.export import REQUIRED_SPEC_KEYS, load_exported_policy
 
 EXPORT_TO_ACTOR_PREFIX = {"history_encoder.": "encoder.history_encoder."}
 """Export state-dict prefixes renamed in the actor's (:class:`~legged_thermal.learning.models.HIOPolicyExport`
@@ -55,19 +54,18 @@ def rebuild_checkpoint(
         std: Action noise for every joint instead of the donor's (a positive number), or None.
 
     Raises:
-        SpecMismatchError: The export's spec differs from the donor's, or one of its parameters has no
-            counterpart of the same shape in the donor's actor.
+        SpecMismatchError: The export's ``policy.json`` differs from the donor's spec in the observation
+            layout (:data:`~legged_thermal.learning.export.REQUIRED_SPEC_KEYS`), or one of its parameters
+            has no counterpart of the same shape in the donor's actor.
         ValueError: ``std`` is not positive.
     """
-    policy_path, spec = read_policy_spec(policy_path)
+    if std is not None and not std > 0:
+        raise ValueError(f"std must be a positive action noise, got {std}")
     donor_spec = donor[METADATA_KEY].get("spec", {})
-    differences = spec_differences(donor_spec, {key: spec[key] for key in REQUIRED_SPEC_KEYS})
-    if differences:
-        raise SpecMismatchError(
-            f"{policy_path} was exported for other observations than the donor checkpoint's:\n  "
-            + "\n  ".join(differences)
-        )
-    exported = torch.jit.load(str(policy_path), map_location="cpu").state_dict()
+    module, _ = load_exported_policy(
+        policy_path, {key: donor_spec[key] for key in REQUIRED_SPEC_KEYS if key in donor_spec}
+    )
+    exported = module.state_dict()
     rebuilt = copy.deepcopy(donor)
     actor = rebuilt["actor_state_dict"]
     for key, value in exported.items():
@@ -80,8 +78,6 @@ def rebuild_checkpoint(
             )
         actor[target] = value.to(actor[target].dtype).clone()
     if std is not None:
-        if not std > 0:
-            raise ValueError(f"std must be a positive action noise, got {std}")
         actor["distribution.std_param"] = torch.full_like(actor["distribution.std_param"], std)
     rebuilt["infos"] = {"rebuilt_from": str(policy_path), "parameters_from_export": sorted(exported)}
     return rebuilt
