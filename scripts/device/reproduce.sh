@@ -163,6 +163,7 @@ case $stage in
     else
       read -r -a variants <<< "${VARIANTS:-t2:2.0:0: t2c:2.0:-0.002:2,5,8,11 t2r:2.0:-0.003:8,11}"
       init=${INIT:-$(last_checkpoint a1_thermal cool)}
+      [ -n "$init" ] || { echo "track: no checkpoint of a1_thermal/cool in $RUNS and no INIT"; exit 2; }
     fi
     runs=()
     for v in "${variants[@]}"; do
