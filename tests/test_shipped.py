@@ -47,19 +47,20 @@ def test_a_shipped_policy_walks_near_the_commanded_speed(task: str) -> None:
     assert low < mean_vx < high, mean_vx
 
 
-def test_the_shipped_baseline_checkpoint_starts_the_thermal_task() -> None:
-    """``train.py --task a1_thermal --init-from resources/policies/a1_baseline/checkpoint.pt`` loads (networks
-    and optimiser states), and its networks act as the shipped export does."""
+def _thermal_task_actor_from(checkpoint: Path) -> tuple[A1ThermalEnv, torch.nn.Module]:
+    """A 2-env a1_thermal env and the actor (TorchScript, eval mode) that ``--init-from`` starts."""
     cfg = build(TaskConfig, TASKS.get("a1_thermal").files(), ["env.num_envs=2"])
     env = A1ThermalEnv(cfg, device="cpu", backend="mujoco")
     runner = make_runner(env, cfg.train, None, "cpu")
-    runner.load(
-        resource_path("policies", "a1_baseline", "checkpoint.pt"),
-        load_cfg=INIT_FROM_LOAD_CFG,
-        ignore_spec_keys=("task",),
-    )
+    runner.load(str(checkpoint), load_cfg=INIT_FROM_LOAD_CFG, ignore_spec_keys=("task",))
     runner.alg.eval_mode()
-    actor = runner.alg.get_policy().as_jit().eval()
+    return env, runner.alg.get_policy().as_jit().eval()
+
+
+def test_the_shipped_baseline_checkpoint_starts_the_thermal_task() -> None:
+    """``train.py --task a1_thermal --init-from resources/policies/a1_baseline/checkpoint.pt`` loads (networks
+    and optimiser states), and its networks act as the shipped export does."""
+    env, actor = _thermal_task_actor_from(resource_path("policies", "a1_baseline", "checkpoint.pt"))
     exported = torch.jit.load(str(shipped_policy("a1_baseline")))
     history = env.get_observations()["policy"] + 0.1 * torch.randn(2, 342)
     with torch.no_grad():
@@ -79,12 +80,7 @@ def test_a_checkpoint_rebuilt_from_the_thermal_export_acts_as_the_export(tmp_pat
     assert rebuilt["iter"] == donor["iter"]
     for key, value in donor["critic_state_dict"].items():
         assert torch.equal(rebuilt["critic_state_dict"][key], value), key
-    cfg = build(TaskConfig, TASKS.get("a1_thermal").files(), ["env.num_envs=2"])
-    env = A1ThermalEnv(cfg, device="cpu", backend="mujoco")
-    runner = make_runner(env, cfg.train, None, "cpu")
-    runner.load(str(out), load_cfg=INIT_FROM_LOAD_CFG, ignore_spec_keys=("task",))
-    runner.alg.eval_mode()
-    actor = runner.alg.get_policy().as_jit().eval()
+    env, actor = _thermal_task_actor_from(out)
     history = env.get_observations()["policy"] + 0.1 * torch.randn(2, 342)
     with torch.no_grad():
         actions = actor(history)

@@ -95,7 +95,7 @@ case $stage in
     weights=(${CBF_WEIGHTS:-0.02})
     k_args=(); [ -s "$RUNS/joule_coeff" ] && k_args=(--set "env.thermal.joule_coeff=$(cat "$RUNS/joule_coeff")")
     init=(--init-from resources/policies/a1_baseline/checkpoint.pt)
-    last_checkpoint a1_baseline fast >/dev/null && init=(--init-from "$(last_checkpoint a1_baseline fast)")
+    last=$(last_checkpoint a1_baseline fast) && init=(--init-from "$last")
     runs=(); for w in "${weights[@]}"; do runs+=("a1_thermal w$w"); done
     runs+=("a1_thermal_adaptive w${weights[0]}")
     [ "${SCRATCH:-0}" = 1 ] && runs+=("a1_thermal s${weights[0]}")
