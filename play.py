@@ -2,7 +2,9 @@
 
 With no arguments: the shipped thermal-aware policy (resources/policies/a1_thermal/) walks for 60 s of
 simulated time at 1 m/s with a 3 kg payload; the MCAP file and a temperature plot are written under
-logs/play/. Arguments are parsed before anything heavy is imported. The work is done by
+logs/play/ (open the MCAP in Foxglove with resources/foxglove/a1_thermal_layout.json). ``--live`` also
+serves the telemetry to the Foxglove app while the policy walks; ``--video out.mp4`` films the run.
+Arguments are parsed before anything heavy is imported. The work is done by
 :func:`legged_thermal.play.main`.
 """
 
@@ -12,6 +14,8 @@ import argparse
 import sys
 
 from legged_thermal.envs.tasks import TASKS
+from legged_thermal.eval.scenario import POLICY_HELP, TERRAINS
+from legged_thermal.sim import BACKENDS
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -19,16 +23,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     source = parser.add_mutually_exclusive_group()
-    source.add_argument(
-        "--policy",
-        help="exported policy.pt (reads the policy.json beside it), or a shipped policy's name "
-        "(a1_baseline, a1_thermal); default: a1_thermal when shipped, else a1_baseline",
-    )
+    source.add_argument("--policy", help=POLICY_HELP)
     source.add_argument("--checkpoint", help="training checkpoint model_*.pt (needs --task)")
     parser.add_argument("--task", help=f"task of --checkpoint: {', '.join(TASKS.names())}")
     parser.add_argument(
         "--backend",
-        choices=("newton", "mujoco"),
+        choices=BACKENDS,
         help="newton (batched, Warp) or mujoco (plain MuJoCo, CPU: sim-to-sim); default mujoco on the "
         "CPU, newton otherwise",
     )
@@ -41,6 +41,26 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--init-temp", type=float, default=35.0, help="initial motor temperature [C]")
     parser.add_argument("--mcap", help="MCAP output file (default logs/play/<policy>_<time>.mcap)")
     parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument(
+        "--terrain",
+        choices=TERRAINS,
+        default="flat",
+        help="flat (default) or rough: the training heightfield, periodic, robots moved back at its edge",
+    )
+    parser.add_argument(
+        "--live",
+        nargs="?",
+        const="127.0.0.1:8765",
+        metavar="HOST:PORT",
+        help="also serve the telemetry on Foxglove's WebSocket protocol while the policy walks, at real "
+        "speed (default 127.0.0.1:8765; in the Foxglove app: Open connection, Foxglove WebSocket)",
+    )
+    parser.add_argument(
+        "--video",
+        metavar="OUT.mp4",
+        help="render env 0 into an mp4 file, each motor's link coloured by its temperature (needs an "
+        "OpenGL context for MuJoCo, e.g. MUJOCO_GL=egl, and pip install -e '.[video]')",
+    )
     args = parser.parse_args(argv)
     if args.checkpoint and not args.task:
         parser.error("--checkpoint needs --task (the task the checkpoint was trained on)")
@@ -52,6 +72,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             raise ValueError
     except ValueError:
         parser.error(f"--command {args.command!r}: expected three numbers vx,vy,yaw_rate")
+    if args.live is not None:
+        host, _, port = args.live.rpartition(":")
+        if not host or not port.isdigit() or int(port) > 65535:
+            parser.error(f"--live {args.live!r}: expected HOST:PORT, e.g. 127.0.0.1:8765")
+        args.live = (host, int(port))
+    if args.video is not None and not args.video.endswith(".mp4"):
+        parser.error(f"--video {args.video!r}: expected a file name ending in .mp4")
     return args
 
 

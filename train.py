@@ -10,6 +10,7 @@ import argparse
 import sys
 
 from legged_thermal.envs.tasks import TASKS, preset_names
+from legged_thermal.sim import BACKENDS
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -22,7 +23,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--device", help="cuda, cuda:N or cpu (default: cuda when present, else cpu)")
     parser.add_argument(
         "--backend",
-        choices=("newton", "mujoco"),
+        choices=BACKENDS,
         default="newton",
         help="newton (batched, GPU or CPU) or mujoco (plain MuJoCo, CPU only; faster than newton on a CPU)",
     )

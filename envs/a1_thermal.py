@@ -29,8 +29,8 @@ from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.randomisation import RandomisationManager
 from legged_thermal.masks import assign_rows, masked_mean
 from legged_thermal.rewards import RewardManager, StepData
-from legged_thermal.sim.a1_sim import A1Sim, quat_rotate_inverse
-from legged_thermal.sim.backend import SimBackend
+from legged_thermal.sim import make_sim
+from legged_thermal.sim.rotations import quat_rotate_inverse
 from legged_thermal.thermal import ThermalNetwork, load_thermal_params
 
 FRAME_DIM = 57
@@ -46,21 +46,6 @@ def frame_layout(joint_names: list[str]) -> list[tuple[str, int]]:
         ("projected_gravity", 3),
         *[(group, len(joint_names)) for group in JOINT_GROUPS],
     ]
-
-
-def make_sim(backend: str, cfg: TaskConfig, num_envs: int, device: str) -> SimBackend:
-    """The simulator of ``backend``: ``newton`` (Warp, CPU or CUDA) or ``mujoco`` (plain MuJoCo, CPU only)."""
-    if backend == "newton":
-        return A1Sim(cfg.sim, num_envs, device, seed=cfg.seed)
-    if backend == "mujoco":
-        from legged_thermal.mujoco_backend import MujocoA1Sim
-
-        if torch.device(device).type != "cpu":
-            raise ValueError(
-                f"the mujoco backend runs on the CPU only, got device '{device}'; use --device cpu"
-            )
-        return MujocoA1Sim(cfg.sim, num_envs, "cpu", seed=cfg.seed)
-    raise ValueError(f"unknown backend '{backend}'; expected 'newton' or 'mujoco'")
 
 
 class A1ThermalEnv(VecEnv):
@@ -81,16 +66,18 @@ class A1ThermalEnv(VecEnv):
         env_cfg = cfg.env
         self.num_envs = num_envs or env_cfg.num_envs
         self.num_actions = 12
-        self.sim = make_sim(backend, cfg, self.num_envs, device)
+        self.sim = make_sim(backend, cfg.sim, self.num_envs, device, seed=cfg.seed)
         self.device = self.sim.device
         self.dt = cfg.sim.control_dt
         self.max_episode_length = math.ceil(env_cfg.episode_length_s / self.dt)
-        self.t_max = env_cfg.thermal.t_max
+        self.t_max = env_cfg.thermal.barrier.t_max
 
         params = load_thermal_params(env_cfg.thermal.params_file or None)
         if env_cfg.thermal.joule_coeff > 0.0:
             params = params.replace(joule_coeff=env_cfg.thermal.joule_coeff)
-        self.thermal = ThermalNetwork(params, self.num_envs, self.device, dt=self.dt)
+        self.thermal = ThermalNetwork(
+            params, self.num_envs, self.device, dt=self.dt, cbf=env_cfg.thermal.barrier
+        )
         self.gamma_T = float(self.thermal.gamma_T)
 
         self.reward_manager = RewardManager(
@@ -284,6 +271,7 @@ class A1ThermalEnv(VecEnv):
             motor_dTdt=dTdt,
             terminated=terminated,
             gamma_T=self.gamma_T,
+            barrier=self.thermal.cbf,
         )
 
     def _terminated(self) -> torch.Tensor:
@@ -304,6 +292,9 @@ class A1ThermalEnv(VecEnv):
         lin_err = torch.linalg.vector_norm(data.command[:, :2] - data.base_lin_vel_b[:, :2], dim=1)
         log["tracking/lin_vel_xy_error"] = lin_err.mean()
         log["tracking/ang_vel_z_error"] = torch.abs(data.command[:, 2] - data.base_ang_vel_b[:, 2]).mean()
+        # 1 when the simulator dropped contacts or constraint rows this step (its mean: the fraction of
+        # such steps); a device tensor, read only when the logger reads the log.
+        log["sim/contact_overflow"] = (self.sim.contact_overflow != 0).any().float()
         return log
 
     # ----------------------------------------------------------------------------------------- observations

@@ -9,9 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from legged_thermal.envs.randomisation import RANDOMISATION_TERMS, RandomisationParams
-from legged_thermal.learning.runner import TrainConfig
+from legged_thermal.learning.config import TrainConfig
 from legged_thermal.rewards import REWARD_TERMS, RewardParams
 from legged_thermal.sim import SimConfig
+from legged_thermal.thermal.cbf import CBFConfig
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,8 @@ class ObservationConfig:
     joint_vel_scale: float = 0.05
     """Joint velocities [1/(rad/s)]."""
     temperature_offset: float = 60.0
-    """Temperatures are observed relative to this value [C] (T_max)."""
+    """Temperatures are observed relative to this value [C]: a normalisation constant that the shipped
+    policies were trained with, not T_max (``thermal.barrier.t_max`` does not move it)."""
     temperature_scale: float = 0.1
     """Temperature scale [1/K]."""
     external_force_scale: float = 0.02
@@ -88,8 +90,10 @@ class ThermalEnvConfig:
     """Thermal parameter file; empty = the packaged ``resources/robots/a1/thermal.toml``."""
     joule_coeff: float = 0.0
     """Override of the Joule coefficient k [W/Nm^2]; 0 keeps the file's (calibrated) value."""
-    t_max: float = 60.0
-    """Protection temperature T_max [C]: logged, observed relative to, and used by evaluations."""
+    barrier: CBFConfig = field(default_factory=CBFConfig)
+    """T_max (the protection temperature: logged, flagged in the telemetry, ``t_max_C`` of ``policy.json``
+    for the evaluations), the CBF reward's clip band and the eq. 8 reference condition from which the
+    env's thermal network derives gamma_T."""
     initial_temperature: float = 35.0
     """Motor (and PC) temperature at reset when ``initial_motor_temperature`` is disabled [C]."""
     ambient: float = 25.0
@@ -126,7 +130,8 @@ def _default_rewards() -> dict[str, RewardParams]:
 
 
 def _default_randomisation() -> dict[str, RandomisationParams]:
-    """Every registered randomisation term at its defaults (the paper's table 1, enabled)."""
+    """Every registered randomisation term at its defaults: the paper's table 1 enabled, the actuator and
+    joint terms beyond it (joint friction, damping, armature, PD gains) off until a task enables them."""
     return {name: RANDOMISATION_TERMS.get(name).Params() for name in RANDOMISATION_TERMS.names()}
 
 

@@ -233,6 +233,102 @@ class MotorStrength(RandomisationTerm):
         return scale
 
 
+# The actuator and joint terms below go beyond the paper's table 1: off in these defaults, switched on by
+# the task files (which give their ranges and the reasons). The three joint terms edit the simulator's own
+# per-DOF fields, which on Newton refresh the solver's model of every world at the next step (with a device
+# sync), so they default to startup mode: each robot keeps its joints, and the N robots span the range.
+
+
+@dataclass(frozen=True)
+class JointFrictionParams(RandomisationParams):
+    enabled: bool = False
+    mode: Mode = "startup"
+    range: tuple[float, float] = (0.0, 0.3)
+    """Coulomb friction torque of each joint [N m]."""
+    nominal: float | None = 0.0
+
+
+@RANDOMISATION_TERMS.register("joint_friction")
+class JointFriction(RandomisationTerm):
+    """Coulomb (gearbox) friction of each joint [N m], MuJoCo's ``dof_frictionloss``; per joint."""
+
+    Params = JointFrictionParams
+    shape = (12,)
+
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        friction = self.sample(env.num_envs, env.device)
+        env.sim.set_joint_friction(env_mask, friction)
+        return friction
+
+
+@dataclass(frozen=True)
+class JointDampingParams(RandomisationParams):
+    enabled: bool = False
+    mode: Mode = "startup"
+    range: tuple[float, float] = (0.0, 0.5)
+    """Viscous damping of each joint [N m s/rad], in place of the MJCF's."""
+    nominal: float | None = 0.01
+    """The MJCF's passive joint damping [N m s/rad]."""
+
+
+@RANDOMISATION_TERMS.register("joint_damping")
+class JointDamping(RandomisationTerm):
+    """Viscous damping of each joint [N m s/rad], MuJoCo's ``dof_damping``; per joint."""
+
+    Params = JointDampingParams
+    shape = (12,)
+
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        damping = self.sample(env.num_envs, env.device)
+        env.sim.set_joint_damping(env_mask, damping)
+        return damping
+
+
+@dataclass(frozen=True)
+class JointArmatureParams(RandomisationParams):
+    enabled: bool = False
+    mode: Mode = "startup"
+    range: tuple[float, float] = (0.005, 0.02)
+    """Armature (reflected rotor inertia) of each joint [kg m^2], in place of the MJCF's."""
+    nominal: float | None = 0.01
+    """The MJCF's armature [kg m^2] (docs/A1.md)."""
+
+
+@RANDOMISATION_TERMS.register("joint_armature")
+class JointArmature(RandomisationTerm):
+    """Armature of each joint [kg m^2], MuJoCo's ``dof_armature``; per joint."""
+
+    Params = JointArmatureParams
+    shape = (12,)
+
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        armature = self.sample(env.num_envs, env.device)
+        env.sim.set_joint_armature(env_mask, armature)
+        return armature
+
+
+@dataclass(frozen=True)
+class PDGainScaleParams(RandomisationParams):
+    enabled: bool = False
+    range: tuple[float, float] = (0.8, 1.2)
+    """Scale of the PD gains kp and kd of each joint [-], each drawn on its own."""
+    nominal: float | None = 1.0
+
+
+@RANDOMISATION_TERMS.register("pd_gain_scale")
+class PDGainScale(RandomisationTerm):
+    """Factors on the PD law's kp (row 0) and kd (row 1) of each joint [-]; a PD-kernel input, cheap to
+    change, so reset mode by default."""
+
+    Params = PDGainScaleParams
+    shape = (2, 12)
+
+    def __call__(self, env: A1ThermalEnv, env_mask: torch.Tensor) -> torch.Tensor:
+        scale = self.sample(env.num_envs, env.device)
+        env.sim.set_pd_gain_scale(env_mask, scale[:, 0], scale[:, 1])
+        return scale
+
+
 @dataclass(frozen=True)
 class InitialMotorTemperatureParams(RandomisationParams):
     range: tuple[float, float] = (35.0, 70.0)

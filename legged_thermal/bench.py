@@ -15,6 +15,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from legged_thermal.device import default_device
+
 
 def _synchronize(device: str) -> None:
     import torch
@@ -280,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m legged_thermal.bench", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--mode", choices=sorted(MODES), default="physics", help="what to measure")
-    parser.add_argument("--device", default="cuda", help="cpu, cuda or cuda:N")
+    parser.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda when present, else cpu)")
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=500, help="timed control steps")
     parser.add_argument("--warmup", type=int, default=20, help="untimed control steps after setup")
@@ -299,6 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = build_parser().parse_args(argv)
+    args.device = args.device or default_device()
     result = MODES[args.mode](args)
     sys.stdout.flush()
     if args.out:

@@ -88,7 +88,8 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 def from_dict(cls: type[C], data: Mapping[str, Any], *, path: str = "") -> C:
     """Build dataclass ``cls`` from ``data``, strictly: unknown keys and wrong types are errors.
 
-    Keys missing from ``data`` keep their dataclass defaults.
+    Keys missing from ``data`` keep their dataclass defaults. A ``ValueError`` of the dataclass's own check
+    (``__post_init__``, e.g. an order of temperatures) becomes a :class:`ConfigError` naming the table.
     """
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path or '<root>'}: expected a table for {cls.__name__}, got {data!r}")
@@ -107,7 +108,10 @@ def from_dict(cls: type[C], data: Mapping[str, Any], *, path: str = "") -> C:
             kwargs[key] = _term_table(registry, value, key_path)
         else:
             kwargs[key] = _convert(hints[key], value, key_path)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as error:  # the dataclass's own check of values that fit their types
+        raise ConfigError(f"{path or '<root>'}: {error}") from None
 
 
 def build(cls: type[C], files: Sequence[str | Path] = (), overrides: Sequence[str] = ()) -> C:

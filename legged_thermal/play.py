@@ -1,13 +1,29 @@
-"""The replay job behind ``play.py``: a policy walks headless, telemetry goes to MCAP, plots beside it."""
+"""The replay job behind ``play.py``: a policy walks headless, telemetry goes to MCAP (and to the Foxglove
+app with ``--live``), plots beside it, a video with ``--video``."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
+import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
-from legged_thermal.eval.endurance import Scenario, policy_path
+from legged_thermal.eval.scenario import Scenario, default_backend, policy_path
+
+
+class _StepLoggers:
+    """Hands every logged step to several loggers: the MCAP telemetry and the video."""
+
+    def __init__(self, loggers: Sequence[Any]) -> None:
+        self.loggers = loggers
+
+    def log_step(self, t_s: float, snapshot: Mapping[str, Any]) -> None:
+        for logger in self.loggers:
+            logger.log_step(t_s, snapshot)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -15,13 +31,27 @@ def main(args: argparse.Namespace) -> int:
     from legged_thermal.interrupts import interrupt_on_sigterm
 
     interrupt_on_sigterm()
-    from legged_thermal.eval.endurance import run
+    if args.video:  # before anything imports mujoco, which reads MUJOCO_GL at import
+        from legged_thermal.eval.video import VideoUnavailableError, check_available, prefer_headless_gl
+
+        prefer_headless_gl()
+        try:
+            check_available()
+        except VideoUnavailableError as error:
+            print(f"play.py: {error}", file=sys.stderr)
+            return 2
+    from legged_thermal.device import default_device
     from legged_thermal.eval.plots import make_plots
-    from legged_thermal.eval.policy import load_checkpoint_for_eval, load_policy_for_eval, open_telemetry
-    from legged_thermal.train import default_device
+    from legged_thermal.eval.scenario import (
+        load_checkpoint_for_eval,
+        load_policy_for_eval,
+        open_telemetry,
+        run,
+    )
+    from legged_thermal.resources import resource_path
 
     device = "cpu" if args.backend == "mujoco" else (args.device or default_device())
-    backend = args.backend or ("mujoco" if device.startswith("cpu") else "newton")
+    backend = args.backend or default_backend(device)
     num_envs = args.num_envs
     scenario = Scenario(
         minutes=args.seconds / 60.0,
@@ -32,10 +62,12 @@ def main(args: argparse.Namespace) -> int:
         num_envs=num_envs,
         seed=args.seed,
         warmup_s=min(3.0, args.seconds / 4.0),
+        backend=backend,
+        terrain=args.terrain,
     )
     if args.checkpoint:
         source = Path(args.checkpoint)
-        env, policy, spec = load_checkpoint_for_eval(source, args.task, scenario, device, backend=backend)
+        env, policy, spec = load_checkpoint_for_eval(source, args.task, scenario, device)
     else:
         source = policy_path(args.policy)
         if not args.policy and not source.is_file():
@@ -46,7 +78,7 @@ def main(args: argparse.Namespace) -> int:
                 "  python play.py --policy logs/a1_thermal/<run>/exported/policy.pt"
             )
             return 1
-        env, policy, spec = load_policy_for_eval(source, scenario, device, backend=backend)
+        env, policy, spec = load_policy_for_eval(source, scenario, device)
     stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
     mcap = (
         Path(args.mcap) if args.mcap else Path("logs/play") / f"{source.parent.name}_{backend}_{stamp}.mcap"
@@ -55,11 +87,44 @@ def main(args: argparse.Namespace) -> int:
         f"playing {source} ({backend}, {device}, {num_envs} env(s)) for {args.seconds:g} s: "
         f"command {args.command}, payload {args.payload:g} kg, ambient {args.ambient:g} C"
     )
-    with open_telemetry(mcap, env) as telemetry:
+    with contextlib.ExitStack() as stack:
+        live = None
+        if args.live:
+            from legged_thermal.telemetry.live import LiveServer
+
+            host, port = args.live
+            try:
+                live = stack.enter_context(LiveServer(host=host, port=port))
+            except OSError as error:
+                print(f"play.py: --live: {error}", file=sys.stderr)
+                return 2
+            print(f"live view: {live.url} (Foxglove: Open connection, Foxglove WebSocket)", flush=True)
+        loggers = [stack.enter_context(open_telemetry(mcap, env, live=live))]
+        if args.video:
+            from legged_thermal.eval.video import VideoRecorder
+            from legged_thermal.sim.robot import a1_mjcf_path
+
+            video = VideoRecorder(
+                args.video,
+                mjcf_path=a1_mjcf_path(),
+                joint_names=env.sim.joint_names,
+                ambient_C=args.ambient,
+                t_max_C=float(env.t_max),
+                payload_kg=args.payload,
+            )
+            loggers.append(stack.enter_context(video))
         result = run(
-            env, policy, scenario, t_protect=float(spec["t_max_C"]), telemetry=telemetry, progress=False
+            env,
+            policy,
+            scenario,
+            t_protect=float(spec["t_max_C"]),
+            telemetry=_StepLoggers(loggers),
+            progress=False,
         )
-    print(f"telemetry: {mcap} (open it in Foxglove)")
+    layout = resource_path("foxglove", "a1_thermal_layout.json")
+    print(f"telemetry: {mcap} (open it in Foxglove with the layout {layout})")
+    if args.video:
+        print(f"video: {args.video} ({video.frame_count} frames)")
     plots = make_plots([mcap], mcap.with_suffix(""))
     for path in plots:
         print(f"plot: {path}")

@@ -6,36 +6,17 @@ import argparse
 import datetime
 import functools
 import json
-import os
 from pathlib import Path
 
 from legged_thermal.config import build, to_toml
 from legged_thermal.config import replace as replace_config
+from legged_thermal.device import default_device, rank, world_size
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import PRESET_DIR, TASKS
 from legged_thermal.interrupts import interrupt_on_sigterm
 
 CPU_NUM_ENVS = 64
 """Default env count on a CPU, where the task's thousands of envs would take minutes per iteration."""
-
-
-def default_device() -> str:
-    """``cuda:<LOCAL_RANK>`` under torchrun, else ``cuda`` when a GPU is present, else ``cpu``."""
-    import torch
-
-    if not torch.cuda.is_available():
-        return "cpu"
-    return f"cuda:{os.environ['LOCAL_RANK']}" if world_size() > 1 else "cuda"
-
-
-def world_size() -> int:
-    """Processes of a torchrun launch (1 when not launched by torchrun)."""
-    return int(os.environ.get("WORLD_SIZE", "1"))
-
-
-def rank() -> int:
-    """This process's global rank (0 when not launched by torchrun)."""
-    return int(os.environ.get("RANK", "0"))
 
 
 def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:
@@ -53,8 +34,9 @@ def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:
     presets = [PRESET_DIR / f"{name}.toml" for name in args.preset]
     files = [*TASKS.get(args.task).files(), *presets, *args.config]
     cfg = build(TaskConfig, files, [*overrides, *args.set])
-    # One seed for env and learner; each torchrun rank simulates other envs (rsl-rl adds the rank itself).
-    return replace_config(cfg, [f"train.runner.seed={cfg.seed}", f"seed={cfg.seed + rank()}"])
+    # One seed for env and learner (make_runner seeds torch with it); each torchrun rank gets seed + rank,
+    # so that the ranks simulate other envs (rank 0's weights are broadcast to all).
+    return replace_config(cfg, [f"seed={cfg.seed + rank()}"])
 
 
 def run_dir_for(args: argparse.Namespace) -> Path:
@@ -122,8 +104,8 @@ def main(args: argparse.Namespace) -> int:
         return 0
 
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
-    from legged_thermal.learning.checkpoint import load_checkpoint
-    from legged_thermal.learning.runner import latest_checkpoint, train
+    from legged_thermal.learning.checkpoint import latest_checkpoint, load_checkpoint
+    from legged_thermal.learning.runner import train
     from legged_thermal.provenance import run_info
     from legged_thermal.telemetry import McapWriter
 

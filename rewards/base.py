@@ -14,6 +14,7 @@ from typing import ClassVar
 import torch
 
 from legged_thermal.registry import Registry
+from legged_thermal.thermal.cbf import CBFConfig
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,9 @@ class StepData:
     terminated: torch.Tensor
     """(N,) bool: the episode ended by a failure this step (not a time-out)."""
     gamma_T: float
-    """CBF rate of the thermal network [1/min]."""
+    """CBF rate of the thermal network [1/min], from eq. 8 with ``barrier``."""
+    barrier: CBFConfig
+    """T_max and the clip band of the barrier (the task's ``env.thermal.barrier``)."""
 
 
 @dataclass(frozen=True)

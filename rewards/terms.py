@@ -139,36 +139,16 @@ class ActionSmoothnessL2(RewardTerm):
         return torch.sum(torch.square(data.actions - 2.0 * data.prev_actions + data.prev_prev_actions), dim=1)
 
 
-@dataclass(frozen=True)
-class MotorTemperatureCBFParams(RewardParams):
-    t_max: float = 60.0
-    """Temperature limit T_max [C]."""
-    t_clip_min: float = 55.0
-    """Lower end of the clip band of the temperature in the barrier [C]."""
-    t_clip_max: float = 65.0
-    """Upper end of the clip band [C]."""
-
-
 @REWARD_TERMS.register("motor_temperature_cbf")
 class MotorTemperatureCBF(RewardTerm):
     """-||min(-dT/dt + gamma_T (T_max - T_clip), 0)||_1 over the motors, time in minutes (paper eq. 7).
 
-    Zero while every motor satisfies the barrier; negative, in K/min, by how much they violate it.
+    Zero while every motor satisfies the barrier; negative, in K/min, by how much they violate it. T_max
+    and the clip band are the task's ``env.thermal.barrier`` (``data.barrier``, which gave ``gamma_T``).
     """
 
-    Params = MotorTemperatureCBFParams
-    params: MotorTemperatureCBFParams
-
     def __call__(self, data: StepData) -> torch.Tensor:
-        p = self.params
-        barrier = cbf_barrier(
-            data.motor_temperature,
-            data.motor_dTdt,
-            data.gamma_T,
-            t_max=p.t_max,
-            t_clip_min=p.t_clip_min,
-            t_clip_max=p.t_clip_max,
-        )
+        barrier = cbf_barrier(data.motor_temperature, data.motor_dTdt, data.gamma_T, data.barrier)
         return torch.sum(torch.clamp(barrier, max=0.0), dim=1)
 
 

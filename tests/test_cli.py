@@ -81,6 +81,7 @@ def test_plain_install_maps_the_folders_into_the_package(tmp_path: Path) -> None
         "thermal/network.py",
         "resources/robots/a1/a1.xml",
         "resources/robots/a1/thermal.toml",
+        "resources/foxglove/a1_thermal_layout.json",
     ):
         assert (package / path).is_file(), path
     code = "import legged_thermal.rewards, legged_thermal.envs.tasks as t; print(t.TASKS.names())"

@@ -153,3 +153,35 @@ def test_train_layers_repeated_presets_in_order() -> None:
     assert cfg.train.ppo.symmetry.use_mirror_loss and cfg.rewards["track_lin_vel_xy_exp"].weight == 2.0
     fast_only = resolve_config(script.parse_args(["--task", "a1_thermal", "--preset", "fast"]), "cuda")
     assert fast_only.rewards["motor_temperature_cbf"].weight_ramp_steps == (2400, 4800)
+
+
+def test_the_training_config_imports_neither_torch_nor_rsl_rl() -> None:
+    """Reading a config stays light. The task schema does not reach rsl-rl through the training config;
+    it still imports torch, through the reward and randomisation registries."""
+    import subprocess
+    import sys
+
+    def heavy(module: str) -> str:
+        code = f"import sys, {module}; print([m for m in ('torch', 'rsl_rl') if m in sys.modules])"
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+
+    assert heavy("legged_thermal.learning.config") == "[]\n"
+    assert heavy("legged_thermal.learning.rsl_cfg") == "[]\n"
+    assert "rsl_rl" not in heavy("legged_thermal.envs.config")
+
+
+@pytest.mark.parametrize(
+    "key",
+    [
+        "train.runner.seed=2",
+        "train.hio.frame_dim=57",
+        "train.hio.history_length=6",
+        "train.hio.velocity_obs_scale=2.0",
+    ],
+)
+def test_the_env_facts_are_not_training_settings(key: str) -> None:
+    """The seed is the task's top-level ``seed``; the encoder's sizes are ``env.observations``."""
+    from legged_thermal.envs.config import TaskConfig
+
+    with pytest.raises(ConfigError, match=f"unknown config key '{key.partition('=')[0]}'"):
+        build(TaskConfig, [], [key])

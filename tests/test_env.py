@@ -54,6 +54,41 @@ def test_misspelled_term_key_is_an_error() -> None:
         task_config("a1_thermal", "randomisation.payload_mas.enabled=false")
 
 
+def test_barrier_temperatures_live_in_env_thermal_barrier() -> None:
+    from legged_thermal.thermal.cbf import CBFConfig
+
+    assert task_config("a1_thermal").env.thermal.barrier == CBFConfig()
+    assert task_config("a1_thermal_adaptive").env.thermal.barrier == CBFConfig(t_clip_min=35.0)
+    for old in ("rewards.motor_temperature_cbf.t_clip_max=70.0", "env.thermal.t_max=60.0"):
+        with pytest.raises(ConfigError, match=f"unknown config key '{old.split('=')[0]}'"):
+            task_config("a1_thermal", old)
+    with pytest.raises(
+        ConfigError,
+        match=r"^env\.thermal\.barrier: CBFConfig needs t_clip_min <= t_max < t_clip_max \[C\], "
+        r"got t_clip_min=55\.0, t_max=60\.0, t_clip_max=58\.0$",
+    ):
+        task_config("a1_thermal", "env.thermal.barrier.t_clip_max=58.0")
+
+
+def test_gamma_T_follows_the_task_barrier() -> None:
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+    from legged_thermal.thermal.network import constant_heat
+
+    default = A1ThermalEnv(task_config("a1_thermal", "env.num_envs=1"), device="cpu", backend="mujoco")
+    cfg = task_config("a1_thermal", "env.num_envs=1", "env.thermal.barrier.t_clip_max=70.0")
+    env = A1ThermalEnv(cfg, device="cpu", backend="mujoco")
+    assert env.thermal.cbf == cfg.env.thermal.barrier
+    # eq. 8 by hand: every node at T_clip^max = 70 C, ambient 25 C, constant heat, zero torque
+    A, B = env.thermal.matrices()
+    params = env.thermal.params
+    x_clip = torch.full((params.num_states,), 70.0, dtype=torch.float64)
+    u0 = torch.cat([constant_heat(params), torch.tensor([25.0], dtype=torch.float64)])
+    rate = ((A @ x_clip + B @ u0 - x_clip) / env.dt * 60.0)[:12]  # dT0/dt [K/min]
+    assert env.gamma_T == pytest.approx(float((-rate).min()) / (70.0 - 60.0), rel=1e-9)
+    assert default.gamma_T == pytest.approx(0.370, abs=5e-4)  # docs/RESULTS.md, the paper's band
+    assert env.gamma_T < 0.6 * default.gamma_T  # a wider band above T_max: a gentler barrier
+
+
 def test_observation_layout_and_scales(env) -> None:
     obs = env.get_observations()
     assert obs["policy"].shape == (NUM_ENVS, 6 * 57)

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from legged_thermal.eval.endurance import main as endurance_main
@@ -59,6 +60,25 @@ def test_endurance_reports_every_key(exported_policy: Path, capsys: pytest.Captu
         assert key in result, key
     assert len(result["max_temperature_C"]) == 12 and len(result["torque_rms_Nm"]) == 12
     assert result["minutes_to_protection"] is None and result["tripped"] == 0  # 6 s from 35 C
+    assert result["scenario"]["terrain"] == "flat"
+
+
+def test_endurance_on_rough_ground(exported_policy: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--terrain rough: the periodic heightfield with the wrap, recorded in the JSON."""
+    from legged_thermal.eval.scenario import Scenario, scenario_overrides
+
+    overrides = scenario_overrides(Scenario(terrain="rough"))
+    assert 'sim.terrain="heightfield"' in overrides and "sim.terrain_wrap=true" in overrides
+    assert 'sim.terrain="plane"' in scenario_overrides(Scenario())
+    with pytest.raises(ValueError, match=r"Scenario\.terrain must be one of flat, rough, got 'bumpy'"):
+        Scenario(terrain="bumpy")
+    argv = ["--policy", str(exported_policy), "--minutes", "0.05", "--num-envs", "2", "--device", "cpu"]
+    endurance_main([*argv, "--terrain", "rough", "--json"])
+    result = last_json(capsys)
+    assert result["scenario"]["terrain"] == "rough" and result["backend"] == "mujoco"
+    with pytest.raises(SystemExit) as error:
+        endurance_main([*argv, "--terrain", "bumpy"])
+    assert error.value.code == 2
 
 
 def test_protection_ends_the_run(exported_policy: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -84,7 +104,7 @@ def test_protection_ends_the_run(exported_policy: Path, capsys: pytest.CaptureFi
     assert result["walking_minutes_mean"] == 0.0
 
 
-def test_play_writes_mcap_and_plots(exported_policy: Path, tmp_path: Path) -> None:
+def test_play_writes_mcap_and_plots(exported_policy: Path, tmp_path: Path, read_scenes) -> None:
     mcap = tmp_path / "play.mcap"
     result = subprocess.run(
         [
@@ -124,6 +144,30 @@ def test_play_writes_mcap_and_plots(exported_policy: Path, tmp_path: Path) -> No
     assert t == pytest.approx(0.02) and len(first["position"]) == 12
     plots = sorted(p.name for p in (tmp_path / "play").glob("*.png"))
     assert "fig5_motor_temperature.png" in plots, result.stdout
+    assert_scene_follows_the_motors(mcap, messages, exported_policy, read_scenes)
+
+
+def assert_scene_follows_the_motors(mcap: Path, messages: dict, policy: Path, read_scenes) -> None:
+    """The play MCAP's 3D scene (foxglove.SceneUpdate, decoded with foxglove-sdk's schema) has an entity
+    on every link frame of /tf, each motor's link coloured by that motor's temperature at that time."""
+    from legged_thermal.telemetry.scene import temperature_rgb
+
+    t_max = json.loads(policy.with_name("policy.json").read_text())["t_max_C"]
+    links = {tf["child_frame_id"] for tf in messages["/tf"][0][1]["transforms"]} - {"env0/base"}
+    temperature = {round(t / 0.02): m for t, m in messages["/env0/motor_temperature"]}
+    scenes = read_scenes(mcap, "/env0/scene")
+    assert len(scenes) == 10  # every 0.1 s of the 1 s
+    colours = []
+    for t, update in scenes:
+        entities = {entity.id: entity for entity in update.entities}
+        assert links <= set(entities) and len(links) == 13
+        logged = temperature[round(t / 0.02)]
+        expected = temperature_rgb(logged["temperature_C"], 25.0, t_max)  # play's ambient: 25 C
+        colour = [entities[f"env0/{name}"].cylinders[0].color for name in logged["name"]]
+        colours.append([(c.r, c.g, c.b) for c in colour])
+        np.testing.assert_allclose(colours[-1], expected, atol=1e-9)
+    assert colours[0] != colours[-1]  # the motors heat (or cool) and their colours follow
+    assert len(read_scenes(mcap, "/terrain")) == 1
 
 
 def test_missing_policy_json_is_a_clear_error(exported_policy: Path, tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
+from legged_thermal.envs.config import TaskConfig
 from legged_thermal.learning.checkpoint import (
     CheckpointError,
     SpecMismatchError,
@@ -18,18 +19,12 @@ from legged_thermal.learning.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from legged_thermal.learning.config import HIOConfig, PPOConfig, RunnerConfig, TrainConfig
 from legged_thermal.learning.export import export_policy, load_exported_policy
 from legged_thermal.learning.hio import HIOEncoder, sinkhorn_knopp
 from legged_thermal.learning.models import HIO_CODE_KEY
 from legged_thermal.learning.ppo import HIO_TARGET_KEY, HIOPPO, tf32_matmul
-from legged_thermal.learning.runner import (
-    HIOConfig,
-    PPOConfig,
-    RunnerConfig,
-    TrainConfig,
-    make_runner,
-    train,
-)
+from legged_thermal.learning.runner import make_runner, train
 
 FRAME, HISTORY, ACTIONS = 57, 6, 12
 
@@ -40,7 +35,8 @@ class FakeEnv(VecEnv):
     def __init__(
         self, num_envs: int = 16, device: str = "cpu", seed: int = 0, max_episode_length: int = 30
     ) -> None:
-        self.num_envs, self.num_actions, self.device, self.cfg = num_envs, ACTIONS, device, {"name": "fake"}
+        self.num_envs, self.num_actions, self.device = num_envs, ACTIONS, device
+        self.cfg = TaskConfig()  # the runner reads seed and env.observations (history of HISTORY frames)
         self.max_episode_length = max_episode_length
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.mix = torch.randn(ACTIONS, FRAME, generator=self.generator, device=device) * 0.1
@@ -60,7 +56,8 @@ class FakeEnv(VecEnv):
         }
 
     def _critic(self) -> torch.Tensor:
-        return torch.cat([self.history[:, 0], 2.0 * self.velocity, self.force], dim=-1)
+        velocity = self.cfg.env.observations.lin_vel_scale * self.velocity  # in observation units
+        return torch.cat([self.history[:, 0], velocity, self.force], dim=-1)
 
     def get_observations(self) -> TensorDict:
         policy = self.history.reshape(self.num_envs, -1).clone()
@@ -472,14 +469,14 @@ def _distributed_worker(rank: int, world_size: int, port: int, out_dir: str) -> 
 
     import torch.distributed as dist
 
-    from legged_thermal.learning.runner import make_train_cfg
+    from legged_thermal.learning.rsl_cfg import make_train_cfg, observation_layout
 
     os.environ |= {"MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port)}
     dist.init_process_group("gloo", rank=rank, world_size=world_size)
     try:
         torch.manual_seed(rank)  # different initial weights and rollouts on each rank
         env = FakeEnv(num_envs=8, seed=rank)
-        cfg = make_train_cfg(small_cfg())
+        cfg = make_train_cfg(small_cfg(), observation_layout(env))
         cfg["multi_gpu"] = {"global_rank": rank, "local_rank": rank, "world_size": world_size}
         alg = HIOPPO.construct_algorithm(env.get_observations(), env, cfg, "cpu")
         alg.broadcast_parameters()
@@ -559,10 +556,10 @@ def test_episode_statistics_match_rsl_rl_without_a_host_sync_per_step(
 
     from rsl_rl.utils.logger import Logger
 
-    from legged_thermal.learning.runner import _IterationLogger
+    from legged_thermal.learning.logger import IterationLogger
 
     args = (None, {"algorithm": {}}, {}, 5, False, 1, 0, "cpu")
-    reference, deferred = Logger(*args), _IterationLogger(*args)
+    reference, deferred = Logger(*args), IterationLogger(*args)
     for logger in (reference, deferred):
         logger.writer = SimpleNamespace()  # "rank 0 with a writer" for process_env_step
     generator = torch.Generator().manual_seed(0)
@@ -576,10 +573,86 @@ def test_episode_statistics_match_rsl_rl_without_a_host_sync_per_step(
         for rewards, dones in steps:
             deferred.process_env_step(rewards, dones.float(), {"log": {}})
     assert len(deferred.rewbuffer) == 0  # nothing reaches the host before the iteration is logged
-    deferred._flush_episode_ends()
+    deferred.episodes.flush()
     assert len(reference.rewbuffer) > 10
     assert list(deferred.rewbuffer) == pytest.approx(list(reference.rewbuffer))
     assert list(deferred.lenbuffer) == list(reference.lenbuffer)
     assert torch.allclose(deferred.cur_reward_sum, reference.cur_reward_sum)
     assert torch.equal(deferred.cur_episode_length, reference.cur_episode_length)
     assert len(deferred.ep_extras) == len(reference.ep_extras) == 40
+
+
+def test_the_private_rsl_rl_state_is_checked_by_name() -> None:
+    """rsl_private's check passes on rsl-rl's own Logger and names an attribute that a release dropped or
+    retyped."""
+    from collections import deque
+
+    from rsl_rl.utils.logger import Logger
+
+    from legged_thermal.learning.rsl_private import check_logger
+
+    logger = Logger(None, {"algorithm": {}}, {}, 5, False, 1, 0, "cpu")
+    check_logger(logger)  # rsl-rl-lib 5.5.1, as installed
+    del logger.rewbuffer
+    with pytest.raises(RuntimeError, match=r"Logger\.rewbuffer is missing, expected a deque"):
+        check_logger(logger)
+    logger.rewbuffer, logger.cur_reward_sum = deque(), [0.0] * 5
+    with pytest.raises(RuntimeError, match=r"Logger\.cur_reward_sum is a list, expected a Tensor"):
+        check_logger(logger)
+
+
+def test_the_scalar_recorder_passes_every_call_on_and_keeps_the_iteration_scalars() -> None:
+    from rsl_rl.utils import LogWriter
+
+    from legged_thermal.learning.logger import ScalarRecorder
+
+    class Writer(LogWriter):
+        def __init__(self) -> None:
+            self.calls: list[tuple] = []
+
+        def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+            self.calls.append((tag, scalar_value, global_step))
+
+        def save_model(self, model_path: str, it: int) -> None:
+            self.calls.append(("save_model", model_path, it))
+
+        def stop(self) -> None:
+            self.calls.append(("stop",))
+
+    inner = Writer()
+    recorder = ScalarRecorder(inner)
+    recorder.add_scalar("Loss/value", torch.tensor(0.5), 3)
+    recorder.add_scalar("Train/mean_reward/time", 2.0, 17)  # against wall time: passed on, not recorded
+    recorder.save_model("model_3.pt", 3)
+    assert recorder.take() == {"Loss/value": 0.5}
+    assert recorder.take() == {}
+    recorder.stop()
+    assert inner.calls[0][0] == "Loss/value" and inner.calls[1:] == [
+        ("Train/mean_reward/time", 2.0, 17),
+        ("save_model", "model_3.pt", 3),
+        ("stop",),
+    ]
+
+
+def test_the_encoder_sizes_come_from_the_env_observations() -> None:
+    """frame_dim and history_length from the ``policy`` group and ``env.observations``, the velocity scale
+    from ``env.observations.lin_vel_scale``: no copy of them in the training config."""
+    from dataclasses import replace
+
+    from legged_thermal.learning.rsl_cfg import ObservationLayout, observation_layout
+
+    env = FakeEnv()
+    assert observation_layout(env) == ObservationLayout(FRAME, HISTORY, 2.0)
+    actor = make_runner(env, small_cfg(), None).alg.actor
+    assert (actor.frame_dim, actor.history_length, actor.velocity_obs_scale) == (FRAME, HISTORY, 2.0)
+    observations = replace(env.cfg.env.observations, history_length=5, lin_vel_scale=4.0)
+    env.cfg = replace(env.cfg, env=replace(env.cfg.env, observations=observations))
+    with pytest.raises(
+        ValueError, match=r"342 entries, not a whole number of frames for env.observations.history_length = 5"
+    ):
+        observation_layout(env)
+    env.history = torch.zeros(env.num_envs, 5, FRAME)
+    env.cfg = replace(env.cfg, seed=7)
+    runner = make_runner(env, small_cfg(), None)
+    assert runner.alg.actor.history_length == 5 and runner.alg.actor.velocity_obs_scale == 4.0
+    assert torch.initial_seed() == 7  # the task's seed, the only one

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from legged_thermal.rewards import REWARD_TERMS, RewardManager, StepData
+from legged_thermal.thermal.cbf import CBFConfig
 
 PAPER_TERMS = [
     "track_lin_vel_xy_exp",
@@ -49,6 +50,7 @@ def make_data(n: int = 2, **changes: object) -> StepData:
         motor_dTdt=zeros(12),
         terminated=torch.zeros(n, dtype=torch.bool),
         gamma_T=0.35,
+        barrier=CBFConfig(),
     )
     return dataclasses.replace(data, **changes)
 
@@ -131,8 +133,18 @@ def test_motor_temperature_cbf(temperature: float, dTdt_K_per_min: float, expect
         motor_temperature=torch.full((1, 12), temperature),
         motor_dTdt=torch.full((1, 12), dTdt_K_per_min / 60.0),
     )
-    value = term("motor_temperature_cbf", t_max=60.0, t_clip_min=55.0, t_clip_max=65.0)(data)
+    assert (data.barrier.t_max, data.barrier.t_clip_min, data.barrier.t_clip_max) == (60.0, 55.0, 65.0)
+    value = term("motor_temperature_cbf")(data)
     assert value.item() == pytest.approx(12 * expected_per_motor, abs=1e-5)
+
+
+def test_motor_temperature_cbf_reads_the_band_of_the_step_data() -> None:
+    # a1_thermal_adaptive's lower clip 35 C: at 40 C heating by 3 K/min, -3 + 0.35 * (60 - 40) = 4 >= 0
+    data = make_data(n=1, motor_dTdt=torch.full((1, 12), 3.0 / 60.0), barrier=CBFConfig(t_clip_min=35.0))
+    assert term("motor_temperature_cbf")(data).item() == pytest.approx(0.0)
+    # T_max 50 C, band [45, 55]: at 40 C (clipped to 45) heating by 3 K/min, -3 + 0.35 * 5 = -1.25
+    data = dataclasses.replace(data, barrier=CBFConfig(t_max=50.0, t_clip_min=45.0, t_clip_max=55.0))
+    assert term("motor_temperature_cbf")(data).item() == pytest.approx(12 * -1.25, abs=1e-5)
 
 
 def test_manager_scales_skips_zero_weights_and_sums_episodes() -> None:

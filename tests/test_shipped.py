@@ -13,8 +13,7 @@ from legged_thermal.config import build
 from legged_thermal.envs.a1_thermal import A1ThermalEnv
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import TASKS
-from legged_thermal.eval.endurance import Scenario, policy_path
-from legged_thermal.eval.policy import load_policy_for_eval
+from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path
 from legged_thermal.learning import rebuild
 from legged_thermal.learning.checkpoint import SpecMismatchError, load_checkpoint
 from legged_thermal.learning.runner import INIT_FROM_LOAD_CFG, make_runner
@@ -31,8 +30,8 @@ def test_a_shipped_policy_walks_near_the_commanded_speed(task: str) -> None:
     path = policy_path(task)
     assert path == shipped_policy(task) and path.is_file()
     assert default_policy().is_file()
-    scenario = Scenario(minutes=4.0 / 60.0, num_envs=2, warmup_s=0.0)
-    env, policy, spec = load_policy_for_eval(path, scenario, "cpu", backend="mujoco")
+    scenario = Scenario(minutes=4.0 / 60.0, num_envs=2, warmup_s=0.0, backend="mujoco")
+    env, policy, spec = load_policy_for_eval(path, scenario, "cpu")
     assert spec["task"] == task
     obs = env.get_observations()
     speeds = []

@@ -10,11 +10,11 @@ import torch
 from tensordict import TensorDict
 from test_learning import FakeEnv, small_cfg
 
+from legged_thermal.learning.config import PPOConfig, SymmetryConfig, TrainConfig
 from legged_thermal.learning.models import HIO_CODE_KEY
 from legged_thermal.learning.ppo import HIO_TARGET_KEY
-from legged_thermal.learning.runner import PPOConfig, TrainConfig, make_runner, train
+from legged_thermal.learning.runner import make_runner, train
 from legged_thermal.learning.symmetry import (
-    SymmetryConfig,
     frame_mirror,
     mirror_a1,
     mirror_actions,

@@ -298,7 +298,7 @@ def test_gamma_T_satisfies_eq8_and_is_the_largest(a1: ThermalParams) -> None:
     assert (barrier(gamma) >= -1e-12).all()
     assert (barrier(gamma * (1 + 1e-6)) < 0).any()
     # the pure barrier function agrees (motor at 65 C with the reference derivative)
-    values = cbf_barrier(torch.full((12,), 65.0, dtype=F64), rate / 60.0, gamma)
+    values = cbf_barrier(torch.full((12,), 65.0, dtype=F64), rate / 60.0, gamma, cbf)
     assert torch.allclose(values, barrier(gamma)) and float(values.min()) == pytest.approx(0.0, abs=1e-12)
     # without the constant heat the motors cool faster, so gamma_T is larger
     no_heat = ThermalNetwork(a1, 1, "cpu", cbf=CBFConfig(include_constant_heat=False))
@@ -310,9 +310,24 @@ def test_gamma_T_satisfies_eq8_and_is_the_largest(a1: ThermalParams) -> None:
 def test_cbf_barrier_clips_and_converts_units() -> None:
     temperature = torch.tensor([40.0, 57.0, 80.0])
     dTdt = torch.tensor([0.01, 0.01, -0.01])  # [K/s]
-    values = cbf_barrier(temperature, dTdt, 0.35)
+    values = cbf_barrier(temperature, dTdt, 0.35, CBFConfig())
     expected = torch.tensor([-0.6 + 0.35 * 5.0, -0.6 + 0.35 * 3.0, 0.6 - 0.35 * 5.0])
     assert torch.allclose(values, expected)
+
+
+def test_cbf_config_checks_the_order_of_its_temperatures() -> None:
+    expected = r"t_clip_min <= t_max < t_clip_max \[C\], got t_clip_min=55.0, t_max=60.0, t_clip_max=60.0$"
+    with pytest.raises(ValueError, match=expected):
+        CBFConfig(t_clip_max=60.0)  # T_max at the upper clip: eq. 8 would divide by zero
+    with pytest.raises(ValueError, match=r"got t_clip_min=61.0, t_max=60.0, t_clip_max=65.0$"):
+        CBFConfig(t_clip_min=61.0)
+
+
+def test_overheat_defaults_to_the_barrier_t_max(a1: ThermalParams) -> None:
+    net = ThermalNetwork(a1, 1, "cpu", cbf=CBFConfig(t_max=50.0, t_clip_min=45.0, t_clip_max=55.0))
+    net.reset(every(1), torch.tensor([[49.5] * 6 + [50.0] * 6]), torch.tensor([25.0]))
+    assert net.overheat().tolist() == [[False] * 6 + [True] * 6]
+    assert not net.overheat(60.0).any()
 
 
 # --------------------------------------------------------------------------------------------------

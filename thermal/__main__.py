@@ -3,6 +3,8 @@
 Prints gamma_T (eq. 8), the network's time constants, the rest temperatures and how long the calf
 motors take to reach T_max under constant torque. With ``--json`` the last line is one JSON object with
 the keys ``gamma_T``, ``time_constants_s``, ``rest_temperatures_C``, ``minutes_to_tmax`` (and a few more).
+T_max and the eq. 8 reference are :class:`~legged_thermal.thermal.cbf.CBFConfig`'s defaults, a task's
+``env.thermal.barrier`` unless the task sets it.
 """
 
 from __future__ import annotations

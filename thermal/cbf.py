@@ -1,6 +1,6 @@
 """The motor-temperature control barrier function (paper eq. 7, 8) in the project's units.
 
-Time is in minutes here: dT/dt in [K/min] and gamma_T in [1/min] (REFERENCE.md section 2: with seconds
+Time is in minutes here: dT/dt in [K/min] and gamma_T in [1/min] (docs/THERMAL.md#barrier-units: with seconds
 the barrier would almost never be active). Only torch is imported, so reward code can use this module
 without the simulator.
 """
@@ -16,14 +16,21 @@ SECONDS_PER_MINUTE = 60.0
 
 @dataclass(frozen=True)
 class CBFConfig:
-    """Temperatures and the reference condition used to derive gamma_T from eq. 8."""
+    """T_max, the barrier's clip band and the reference condition of gamma_T (eq. 8).
+
+    The one place these temperatures are set: a task's ``env.thermal.barrier``
+    (:class:`legged_thermal.envs.config.ThermalEnvConfig`) is this dataclass, and the env builds its
+    thermal network, so gamma_T, with it.
+    """
 
     t_max: float = 60.0
-    """Temperature limit T_max of the barrier (overheat protection) [C]."""
+    """Protection temperature T_max [C]: the barrier's limit, the overheat flag of the telemetry and the
+    ``t_max_C`` that ``policy.json`` gives the evaluations (in every task, whatever the CBF weight)."""
     t_clip_min: float = 55.0
     """Lower clip of the temperature in the barrier, T_min^clip [C]."""
     t_clip_max: float = 65.0
-    """Upper clip of the temperature in the barrier, T_max^clip [C]."""
+    """Upper clip of the temperature in the barrier, T_max^clip [C]; also the node temperature of the
+    eq. 8 reference state."""
     reference_ambient: float = 25.0
     """Ambient temperature of the eq. 8 reference state [C]."""
     include_constant_heat: bool = True
@@ -33,8 +40,8 @@ class CBFConfig:
     def __post_init__(self) -> None:
         if not self.t_clip_min <= self.t_max < self.t_clip_max:
             raise ValueError(
-                f"CBFConfig needs t_clip_min <= t_max < t_clip_max, got {self.t_clip_min}, "
-                f"{self.t_max}, {self.t_clip_max}"
+                f"CBFConfig needs t_clip_min <= t_max < t_clip_max [C], got t_clip_min={self.t_clip_min}, "
+                f"t_max={self.t_max}, t_clip_max={self.t_clip_max}"
             )
 
 
@@ -42,9 +49,7 @@ def cbf_barrier(
     temperature: torch.Tensor,
     dTdt_K_per_s: torch.Tensor,
     gamma_T_per_min: float,
-    t_max: float = 60.0,
-    t_clip_min: float = 55.0,
-    t_clip_max: float = 65.0,
+    config: CBFConfig,
 ) -> torch.Tensor:
     """Per-motor barrier value ``-dT/dt + gamma_T (T_max - clip(T))`` (paper eq. 7 with the clip).
 
@@ -54,15 +59,13 @@ def cbf_barrier(
         temperature: Motor temperatures (..., M) [C].
         dTdt_K_per_s: Motor temperature derivatives (..., M) [K/s]; converted to [K/min] here.
         gamma_T_per_min: Barrier rate gamma_T [1/min].
-        t_max: Temperature limit [C].
-        t_clip_min: Lower clip of the temperature [C].
-        t_clip_max: Upper clip of the temperature [C].
+        config: T_max and the clip band.
 
     Returns:
         Barrier values (..., M) [K/min].
     """
-    clipped = temperature.clamp(t_clip_min, t_clip_max)
-    return gamma_T_per_min * (t_max - clipped) - SECONDS_PER_MINUTE * dTdt_K_per_s
+    clipped = temperature.clamp(config.t_clip_min, config.t_clip_max)
+    return gamma_T_per_min * (config.t_max - clipped) - SECONDS_PER_MINUTE * dTdt_K_per_s
 
 
 def zero_torque_rate_at_clip_max(

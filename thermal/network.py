@@ -7,9 +7,9 @@ input held at the ambient temperature:
 
 In state-space form dx/dt = F x + G u with x the n node temperatures [C] and the input
 u = [Q_1..Q_n [W], T_ambient [C]] (length n + 1). Over one step h with u held constant,
-x(k+1) = A x(k) + B u(k), A = expm(F h), B = int_0^h expm(F s) ds G (REFERENCE.md: the paper's eq. 4
-writes x(k+1) on both sides, a typo). A and B are computed once in float64 with the augmented-matrix
-exponential and stored on the device in the network's dtype.
+x(k+1) = A x(k) + B u(k), A = expm(F h), B = int_0^h expm(F s) ds G (docs/THERMAL.md#discretisation:
+the paper's eq. 4 writes x(k+1) on both sides, a typo). A and B are computed once in float64 with the
+augmented-matrix exponential and stored on the device in the network's dtype.
 
 Motor heat: Q = joule_coeff * tau_rms^2 + driver_power + friction_torque * |joint speed| [W]; passive
 nodes get their constant power.
@@ -107,7 +107,7 @@ class ThermalNetwork:
         temperature: Node temperatures (N, n + 1) [C], the last column the ambient.
         ambient: Ambient temperature per env (N,) [C], a view of ``temperature[:, -1]``.
         dTdt: Motor temperature derivative after the last step or reset (N, M) [K/s].
-        cbf: Temperatures used for gamma_T.
+        cbf: T_max, the barrier's clip band and the eq. 8 reference condition of ``gamma_T``.
     """
 
     def __init__(
@@ -127,7 +127,8 @@ class ThermalNetwork:
             num_envs: Number of envs N.
             device: Device of the buffers.
             dt: Step h [s] (the policy step).
-            cbf: Reference temperatures for gamma_T (eq. 8).
+            cbf: T_max, the clip band and the eq. 8 reference condition that give gamma_T (a task's
+                ``env.thermal.barrier``).
             dtype: Dtype of the buffers and matrices (float32; float64 for tests).
         """
         self.params = params
@@ -289,9 +290,9 @@ class ThermalNetwork:
 
     # ----------------------------------------------------------------------------------------------
 
-    def overheat(self, threshold_C: float = 60.0) -> torch.Tensor:
-        """Motors at or above the threshold (N, M), bool."""
-        return self.motor_temperature >= threshold_C
+    def overheat(self, threshold_C: float | None = None) -> torch.Tensor:
+        """Motors at or above ``threshold_C`` [C] (N, M), bool; None: at or above ``cbf.t_max``."""
+        return self.motor_temperature >= (self.cbf.t_max if threshold_C is None else threshold_C)
 
     def steady_state(
         self,

@@ -24,21 +24,23 @@ from typing import Any
 import numpy as np
 import torch
 
+from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path, rollout
+
 DEFAULT_GRID = tuple(float(k) for k in np.geomspace(0.1, 4.0, 48))
 """Joule coefficients tried [W/Nm^2]."""
 
 
 def record_trace(env: Any, policy: Any, seconds: float, warmup_s: float) -> tuple[torch.Tensor, torch.Tensor]:
     """RMS torques and joint speeds (T, N, 12) of ``policy`` walking in ``env``, after ``warmup_s``."""
-    obs = env.get_observations()
     taus, speeds = [], []
     warmup = round(warmup_s / env.dt)
-    for step in range(warmup + round(seconds / env.dt)):
-        with torch.inference_mode():
-            obs, _, _, _ = env.step(policy(obs["policy"]))
+
+    def record(step: int, *_: Any) -> None:
         if step >= warmup:
             taus.append(env.sim.torque_rms.detach().cpu().clone())
             speeds.append(torch.abs(env.sim.joint_vel).detach().cpu().clone())
+
+    rollout(env, policy, warmup + round(seconds / env.dt), record)
     return torch.stack(taus), torch.stack(speeds)
 
 
@@ -139,10 +141,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     args = p.parse_args(argv)
 
-    from legged_thermal.eval.endurance import Scenario, policy_path
-    from legged_thermal.eval.policy import load_policy_for_eval
+    from legged_thermal.device import default_device
     from legged_thermal.thermal.params import default_params_path
-    from legged_thermal.train import default_device
 
     device = args.device or default_device()
     scenario = Scenario(
@@ -156,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     env, policy, spec = load_policy_for_eval(policy_path(args.policy), scenario, device)
     tau, speed = record_trace(env, policy, args.record_seconds, warmup_s=3.0)
     params = env.thermal.params
+    t_protect = float(spec["t_max_C"])
     minutes = minutes_to_protection_grid(
         params,
         tau,
@@ -164,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         minutes=args.minutes,
         init_temp=args.init_temp,
         ambient=args.ambient,
-        t_protect=float(spec["t_max_C"]),
+        t_protect=t_protect,
         dt=env.dt,
     )
     median = np.median(minutes, axis=1)
@@ -192,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         procedure = (
             f"legged_thermal.eval.calibrate: {args.policy} walked {args.record_seconds:g} s at "
             f"{args.vx:g} m/s with {args.payload:g} kg ({args.num_envs} envs, ambient {args.ambient:g} C, "
-            f"start {args.init_temp:g} C); median time to 60 C = {args.target_minutes:g} min"
+            f"start {args.init_temp:g} C); median time to {t_protect:g} C = {args.target_minutes:g} min"
         )
         write_calibration(default_params_path(), k, procedure)
         print(f"written to {default_params_path()}")

@@ -92,12 +92,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         endurance = json.loads(args.endurance_json.read_text())
         torque_rms, scenario = endurance["torque_rms_Nm"], endurance["scenario"]
+        t_protect = float(endurance["t_protect_C"])
     except (OSError, ValueError, KeyError) as error:
         raise SystemExit(
-            f"{args.endurance_json}: expected an endurance result with 'torque_rms_Nm' and 'scenario' "
-            f"(python -m legged_thermal.eval.endurance --json): {error!r}"
+            f"{args.endurance_json}: expected an endurance result with 'torque_rms_Nm', 'scenario' and "
+            f"'t_protect_C' (python -m legged_thermal.eval.endurance --json): {error!r}"
         ) from error
-    t_protect = float(endurance.get("t_protect_C", 60.0))
     params = load_thermal_params()
     headroom = torque_headroom(
         params, torque_rms, init_temp=float(scenario["init_temp_C"]), ambient=float(scenario["ambient_C"]),

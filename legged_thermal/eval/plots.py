@@ -419,7 +419,7 @@ def make_plots(
     labels: Sequence[str] | None = None,
     *,
     env: int = 0,
-    t_max_C: float = 60.0,
+    t_max_C: float | None = None,
     t_start_s: float = 0.0,
     contact_threshold_N: float = 5.0,
 ) -> list[Path]:
@@ -431,7 +431,8 @@ def make_plots(
         out_dir: Folder for the PNG files (created).
         labels: One label per file; the file stems by default.
         env: The logged env to plot.
-        t_max_C: Motor temperature limit drawn in fig. 5 [degC].
+        t_max_C: Motor temperature limit drawn in fig. 5 [degC]; None: T_max of the default barrier
+            (:class:`~legged_thermal.thermal.cbf.CBFConfig`, a task's ``env.thermal.barrier``).
         t_start_s: Samples before this time are left out, e.g. to skip the start-up transient [s].
         contact_threshold_N: Vertical contact force above which a foot is in stance [N].
 
@@ -445,6 +446,10 @@ def make_plots(
 
     if not 1 <= len(paths) <= 2:
         raise ValueError(f"give one or two telemetry files, got {len(paths)}")
+    if t_max_C is None:
+        from legged_thermal.thermal.cbf import CBFConfig
+
+        t_max_C = CBFConfig().t_max
     labels = file_labels(paths, labels)
     rollouts = [
         load_rollout(p, label, env=env, t_start_s=t_start_s) for p, label in zip(paths, labels, strict=True)
@@ -474,7 +479,9 @@ def main(argv: Sequence[str] | None = None) -> list[Path]:
     parser.add_argument("--out", required=True, help="folder for the PNG files")
     parser.add_argument("--labels", help="comma-separated labels, e.g. baseline,thermal")
     parser.add_argument("--env", type=int, default=0, help="logged env id to plot")
-    parser.add_argument("--t-max", type=float, default=60.0, help="motor temperature limit [degC]")
+    parser.add_argument(
+        "--t-max", type=float, help="motor temperature limit [degC] (default: T_max of the default barrier)"
+    )
     parser.add_argument("--t-start", type=float, default=0.0, help="skip samples before this time [s]")
     parser.add_argument("--contact-threshold", type=float, default=5.0, help="stance force threshold [N]")
     args = parser.parse_args(argv)

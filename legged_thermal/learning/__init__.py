@@ -9,7 +9,11 @@ optimiser.
 - ``ppo``: :class:`HIOPPO`, PPO that stores the HIO targets and updates the encoder once per mini-batch.
 - ``checkpoint``: atomic saves, loading with clear errors, spec comparison.
 - ``export``: TorchScript/ONNX export with ``policy.json``, and loading with a spec check.
-- ``runner``: frozen training config dataclasses, :class:`HIORunner`, :func:`train`.
+- ``config``: the frozen training config dataclasses (no torch, no rsl-rl).
+- ``rsl_cfg``: rsl-rl's ``train_cfg`` dict from the config and the env's observation layout.
+- ``logger``: rsl-rl's logger with an iteration callback, a one-line console and a time budget.
+- ``rsl_private``: the one place that uses rsl-rl's private state (the logger's episode buffers).
+- ``runner``: :class:`HIORunner` (atomic checkpoints, correct resume) and :func:`train`.
 
 Names are imported lazily, so ``import legged_thermal.learning`` does not import torch.
 """
@@ -30,15 +34,17 @@ _EXPORTS = {
     "save_checkpoint": "checkpoint",
     "export_policy": "export",
     "load_exported_policy": "export",
-    "HIOConfig": "runner",
+    "HIOConfig": "config",
+    "PPOConfig": "config",
+    "PolicyConfig": "config",
+    "RunnerConfig": "config",
+    "SymmetryConfig": "config",
+    "TrainConfig": "config",
+    "make_train_cfg": "rsl_cfg",
+    "observation_layout": "rsl_cfg",
     "HIORunner": "runner",
-    "PPOConfig": "runner",
-    "PolicyConfig": "runner",
-    "RunnerConfig": "runner",
-    "TrainConfig": "runner",
     "TrainResult": "runner",
     "make_runner": "runner",
-    "make_train_cfg": "runner",
     "train": "runner",
 }
 

@@ -13,7 +13,8 @@ Temperature: HIMLoco (``him_estimator.py``) divides the scores by the temperatur
 [-1, 1], so a temperature of 3.0 makes the predicted distribution soft. The swapped loss is SwAV's,
 ``-0.5 * (mean_b sum_k q_t log p_s + mean_b sum_k q_s log p_t)``. HIMLoco takes ``.mean()`` over batch *and*
 prototypes, i.e. the same quantity divided by the number of prototypes (32); the velocity MSE is unchanged.
-HIMLoco also feeds PPO's adaptive learning rate to this optimiser; we keep the paper's fixed rate.
+Learning rate: as in HIMLoco, HIOPPO sets this optimiser's rate to PPO's current (adaptive) rate before
+every encoder step, unless ``train.hio.learning_rate`` gives a fixed rate (``HIOConfig.learning_rate``).
 """
 
 from __future__ import annotations
@@ -150,7 +151,8 @@ class HIOEncoder(nn.Module):
             temperature: Softmax temperature; the scores are divided by it (3.0).
             sinkhorn_eps: Sinkhorn-Knopp regularisation (0.05).
             sinkhorn_iterations: Sinkhorn-Knopp rounds (3).
-            learning_rate: Adam learning rate (1e-3).
+            learning_rate: Initial Adam learning rate (1e-3); HIOPPO replaces it by PPO's rate before
+                each step unless the config fixes one.
             max_grad_norm: Gradient-norm clip of each update (10).
         """
         super().__init__()

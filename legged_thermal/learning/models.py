@@ -51,8 +51,9 @@ class HIOActor(MLPModel):
         obs_normalization: bool = False,
         distribution_cfg: dict | None = None,
         *,
-        frame_dim: int = 57,
-        history_length: int = 6,
+        frame_dim: int,
+        history_length: int,
+        velocity_obs_scale: float,
         velocity_dim: int = 3,
         latent_dim: int = 16,
         encoder_hidden_dims: Sequence[int] = (128, 64),
@@ -62,7 +63,6 @@ class HIOActor(MLPModel):
         sinkhorn_iterations: int = 3,
         encoder_learning_rate: float | None = None,
         encoder_max_grad_norm: float = 10.0,
-        velocity_obs_scale: float = 2.0,
     ) -> None:
         """Build the encoder and the policy MLP.
 
@@ -76,8 +76,10 @@ class HIOActor(MLPModel):
             obs_normalization: Normalise the whole history with running statistics (encoder and policy see
                 it).
             distribution_cfg: rsl-rl distribution config, e.g. ``{"class_name": "...GaussianDistribution"}``.
-            frame_dim: Size of one proprioceptive frame (57).
-            history_length: Frames in the history (6), newest first.
+            frame_dim: Size of one proprioceptive frame (the runner reads it from the env's observations).
+            history_length: Frames in the history, newest first (the task's ``env.observations``).
+            velocity_obs_scale: Factor from m/s to the velocity's observation units [1/(m/s)] (for logging
+                in m/s; the task's ``env.observations.lin_vel_scale``).
             velocity_dim: Size of the velocity estimate (3).
             latent_dim: Encoder latent size (16).
             encoder_hidden_dims: Encoder and target MLP hidden sizes.
@@ -88,7 +90,6 @@ class HIOActor(MLPModel):
             encoder_learning_rate: Encoder Adam learning rate; None: PPO's current (adaptive) rate, which
                 :class:`~legged_thermal.learning.ppo.HIOPPO` sets before every encoder step (HIMLoco).
             encoder_max_grad_norm: Encoder gradient-norm clip.
-            velocity_obs_scale: Factor from m/s to the velocity's observation units (for logging in m/s).
         """
         # Plain ints may be set before nn.Module.__init__; MLPModel.__init__ calls _get_latent_dim() which
         # needs them

@@ -3,7 +3,8 @@
 :func:`mirror_a1` is the ``data_augmentation_func`` of rsl-rl's ``Symmetry``: it appends the mirror image
 (reflection in the trunk's x-z plane) of every observation and action of a mini-batch, so that PPO's
 losses see both (``use_data_augmentation``) or a mirror loss asks the policy to act as its own mirror image
-(``use_mirror_loss``). Switched on by ``train.ppo.symmetry`` (:class:`SymmetryConfig`).
+(``use_mirror_loss``). Switched on by ``train.ppo.symmetry``
+(:class:`~legged_thermal.learning.config.SymmetryConfig`).
 
 The mirror of one proprioceptive frame is built from the env's observation names (``policy_spec()``):
 the legs swap (FR <-> FL, RR <-> RL), hip angles, velocities and actions change sign (the A1's default hip
@@ -18,7 +19,6 @@ history (:meth:`~legged_thermal.learning.models.HIOActor.get_latent`).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
@@ -36,35 +36,6 @@ HIP_SIGNED_GROUPS = {"joint_pos", "joint_vel", "last_action"}
 """Per-joint groups whose hip entries change sign (temperatures do not)."""
 VECTOR_SIGNS = (1.0, -1.0, 1.0)
 """Mirror of an (x, y, z) vector in the trunk frame (base velocity, external force)."""
-
-
-@dataclass(frozen=True)
-class SymmetryConfig:
-    """Mirror symmetry in PPO (rsl-rl-lib's ``symmetry_cfg``); off unless one of the two is on."""
-
-    use_data_augmentation: bool = False
-    """Append the mirrored samples to every mini-batch (policy and value losses on both)."""
-    use_mirror_loss: bool = False
-    """Add ``mirror_loss_coeff`` x the MSE between the actions on mirrored observations and the mirrored
-    actions."""
-    mirror_loss_coeff: float = 0.0
-    """Weight of the mirror loss."""
-
-    @property
-    def enabled(self) -> bool:
-        return self.use_data_augmentation or self.use_mirror_loss
-
-
-def symmetry_cfg(cfg: SymmetryConfig) -> dict[str, Any] | None:
-    """rsl-rl's ``algorithm.symmetry_cfg`` for ``cfg`` (None when off)."""
-    if not cfg.enabled:
-        return None
-    return {
-        "data_augmentation_func": "legged_thermal.learning.symmetry:mirror_a1",
-        "use_data_augmentation": cfg.use_data_augmentation,
-        "use_mirror_loss": cfg.use_mirror_loss,
-        "mirror_loss_coeff": cfg.mirror_loss_coeff,
-    }
 
 
 @cache

@@ -1,6 +1,17 @@
-"""The A1 simulator: Newton SolverMuJoCo (MuJoCo-Warp) worlds with a Warp PD torque loop.
+"""The A1 simulator layer: one interface, two backends, and the robot's facts.
 
-``SimConfig`` is light to import; ``A1Sim`` pulls in Warp and Newton on first access.
+- :mod:`~legged_thermal.sim.backend`: ``SimBackend``, the interface the environment drives;
+- :mod:`~legged_thermal.sim.newton`: ``A1Sim``, Newton ``SolverMuJoCo`` (MuJoCo-Warp) worlds with a Warp PD
+  torque loop (CPU or CUDA), :mod:`~legged_thermal.sim.newton_model`, their model and solver, and
+  :mod:`~legged_thermal.sim.kernels`, their Warp kernels;
+- :mod:`~legged_thermal.sim.mujoco`: ``MujocoA1Sim``, plain MuJoCo on the CPU;
+- :mod:`~legged_thermal.sim.terrain`: the spawn points and the paper's periodic heightfield, which both
+  backends build alike from ``SimConfig`` (plane or heightfield);
+- :mod:`~legged_thermal.sim.robot`: joint, foot and body names, the MJCF, the default pose;
+- :mod:`~legged_thermal.sim.rotations`, :mod:`~legged_thermal.sim.contacts`,
+  :mod:`~legged_thermal.sim.config` (``SimConfig``).
+
+The package is light to import; ``A1Sim`` (Warp, Newton) and ``MujocoA1Sim`` (MuJoCo) load on first access.
 """
 
 from __future__ import annotations
@@ -11,9 +22,44 @@ from legged_thermal.lazy import lazy_exports
 from legged_thermal.sim.config import SimConfig
 
 if TYPE_CHECKING:
-    from legged_thermal.sim.a1_sim import A1Sim
+    from legged_thermal.sim.backend import SimBackend
+    from legged_thermal.sim.mujoco import MujocoA1Sim
+    from legged_thermal.sim.newton import A1Sim
 
-__all__ = ["A1Sim", "SimConfig"]
+__all__ = ["BACKENDS", "A1Sim", "MujocoA1Sim", "SimConfig", "make_sim"]
+
+BACKENDS = ("newton", "mujoco")
+"""The simulator backends :func:`make_sim` builds."""
 
 
-__getattr__ = lazy_exports(__name__, {"A1Sim": "a1_sim"})
+def make_sim(backend: str, cfg: SimConfig, num_envs: int, device: str, *, seed: int) -> SimBackend:
+    """The simulator of ``backend``: ``newton`` (Warp, CPU or CUDA) or ``mujoco`` (plain MuJoCo, CPU only).
+
+    Args:
+        backend: One of :data:`BACKENDS`.
+        cfg: Physics, control and terrain settings.
+        num_envs: Number of robots.
+        device: ``"cpu"``, ``"cuda"`` or ``"cuda:N"`` (``mujoco``: ``"cpu"`` only).
+        seed: Seed of the terrain generator.
+
+    Raises:
+        ValueError: An unknown backend, or the mujoco backend on a non-CPU device.
+    """
+    import torch
+
+    if backend == "newton":
+        from legged_thermal.sim.newton import A1Sim
+
+        return A1Sim(cfg, num_envs, device, seed=seed)
+    if backend == "mujoco":
+        from legged_thermal.sim.mujoco import MujocoA1Sim
+
+        if torch.device(device).type != "cpu":
+            raise ValueError(
+                f"the mujoco backend runs on the CPU only, got device '{device}'; use --device cpu"
+            )
+        return MujocoA1Sim(cfg, num_envs, "cpu", seed=seed)
+    raise ValueError(f"unknown backend '{backend}'; expected one of {', '.join(BACKENDS)}")
+
+
+__getattr__ = lazy_exports(__name__, {"A1Sim": "newton", "MujocoA1Sim": "mujoco"})

@@ -4,6 +4,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+PLANE_CAPACITY = (24, 128)
+"""(nconmax, njmax) per world on the plane: 4 feet (1 contact each), the trunk box (<= 8) and 4 thigh
+capsules (<= 2 each); 24 pyramidal contacts x 4 rows and the joint-limit rows."""
+HFIELD_CAPACITY = (32, 160)
+"""(nconmax, njmax) per world on the heightfield, from a measurement: 16 robots (Newton on the CPU,
+MuJoCo-Warp 3.17), 1600 physics substeps of random joint targets (held 4 substeps, up to +-1 rad from the
+standing pose), dropped every 2 s, half upright and half in random orientations so that trunks and thighs
+hit the ground: at most 10 contacts (mean 2.3) and 40 constraint rows in a world. MuJoCo-Warp keeps at
+most 4 contacts per heightfield pair, so the 9 colliders can reach 36. The capacity: 32 contacts (3x the
+most measured) and 160 rows (32 pyramidal contacts x 4, 12 joint-limit and 12 joint friction-loss rows).
+Contacts share one pool of nconmax x N; rows are per world. An overflow sets ``contact_overflow``."""
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -39,6 +51,11 @@ class SimConfig:
     hfield_border: float = 10.0
     """Heightfield only: terrain margin beyond the outermost spawn points [m]; a flat plane lies beyond."""
 
+    terrain_wrap: bool = False
+    """Heightfield only: move a robot whose trunk leaves the periodic tile back by whole periods (positions
+    only: velocities, joints and contacts as they were), so that it walks on the terrain for as long as it
+    likes (the evaluation's rough ground). Off for training, whose episodes stay inside the border."""
+
     env_spacing: float = 2.0
     """Distance between neighbouring spawn points of the centred spawn grid [m]."""
 
@@ -51,11 +68,11 @@ class SimConfig:
     ls_iterations: int = 8
     """MuJoCo(-Warp) line-search iterations per solver iteration."""
 
-    nconmax: int = 24
-    """Contacts per world on a plane: 4 feet (1 each) + trunk box (<= 8) + 4 thigh capsules (<= 2 each)."""
+    nconmax: int = 0
+    """MuJoCo-Warp contact capacity per world; 0: the need of the terrain (:attr:`contact_capacity`)."""
 
-    njmax: int = 128
-    """Constraint-row capacity per world: 24 pyramidal contacts x 4 rows + joint-limit rows."""
+    njmax: int = 0
+    """MuJoCo-Warp constraint rows per world; 0: the need of the terrain (:attr:`contact_capacity`)."""
 
     use_cuda_graph: bool = True
     """Capture the whole control step (all substeps) as one CUDA graph on CUDA devices."""
@@ -71,8 +88,17 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.terrain not in ("plane", "heightfield"):
             raise ValueError(f"SimConfig.terrain must be 'plane' or 'heightfield', got {self.terrain!r}")
+        if self.terrain_wrap and self.terrain != "heightfield":
+            raise ValueError("SimConfig.terrain_wrap needs terrain = 'heightfield', got terrain = 'plane'")
         if self.decimation < 1:
             raise ValueError(f"SimConfig.decimation must be >= 1, got {self.decimation}")
+
+    @property
+    def contact_capacity(self) -> tuple[int, int]:
+        """(nconmax, njmax) per world in effect: the values set, or else the terrain's need
+        (:data:`PLANE_CAPACITY`, :data:`HFIELD_CAPACITY`)."""
+        nconmax, njmax = PLANE_CAPACITY if self.terrain == "plane" else HFIELD_CAPACITY
+        return self.nconmax or nconmax, self.njmax or njmax
 
     @property
     def control_dt(self) -> float:

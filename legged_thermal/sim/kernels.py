@@ -12,12 +12,7 @@ import warp as wp
 from mujoco_warp._src.support import contact_force_fn
 from mujoco_warp._src.types import vec5
 
-NUM_JOINTS = 12
-NUM_FEET = 4
-DELAY_SLOTS = 4
-"""Ring of the last 4 joint-target vectors: delays of 0..3 control steps."""
-CONTACT_SLOTS = 9
-"""Ground-contact force rows per world: 4 feet, trunk, 4 thighs."""
+from legged_thermal.sim.robot import DELAY_SLOTS, NUM_FEET
 
 
 @wp.kernel
@@ -39,6 +34,8 @@ def pd_torque_kernel(
     history: wp.array3d[wp.float32],
     delay: wp.array[wp.int32],
     strength: wp.array2d[wp.float32],
+    kp_scale: wp.array2d[wp.float32],
+    kd_scale: wp.array2d[wp.float32],
     kp: float,
     kd: float,
     torque_limit: float,
@@ -56,7 +53,8 @@ def pd_torque_kernel(
     log_qd: wp.array3d[wp.float32],
     log_tau: wp.array3d[wp.float32],
 ):
-    """tau = clip(strength * (kp * (q_target - q) - kd * qd), +-limit), written to the joint forces.
+    """tau = clip(strength * (kp * kp_scale * (q_target - q) - kd * kd_scale * qd), +-limit), written to
+    the joint forces.
 
     Accumulates tau^2 over the substeps of a control step; at the last substep writes
     ``torque_rms = sqrt(sum / decimation)`` and ``joint_torque = tau``.
@@ -65,7 +63,7 @@ def pd_torque_kernel(
     q = joint_q[w * coords_per_world + 7 + j]
     qd = joint_qd[w * dofs_per_world + 6 + j]
     target = history[delay[w], w, j]
-    tau = strength[w, j] * (kp * (target - q) - kd * qd)
+    tau = strength[w, j] * (kp * kp_scale[w, j] * (target - q) - kd * kd_scale[w, j] * qd)
     tau = wp.clamp(tau, -torque_limit, torque_limit)
     joint_f[w * dofs_per_world + 6 + j] = tau
     acc = tau * tau
@@ -176,3 +174,44 @@ def ground_contact_force_kernel(
         wp.atomic_add(slot_force, world, slot1, force)
     if slot0 >= 0:
         wp.atomic_add(slot_force, world, slot0, -force)
+
+
+@wp.kernel
+def collect_overflow_kernel(
+    overflow: wp.array[int],
+    capacity_mask: int,
+    # output
+    capacity_overflow: wp.array[wp.int32],
+):
+    """OR the capacity-overflow bits of this substep's MuJoCo-Warp bitmask into ``capacity_overflow``."""
+    w = wp.tid()
+    bits = overflow[w] & capacity_mask
+    if bits != 0:
+        capacity_overflow[w] = capacity_overflow[w] | bits
+
+
+@wp.kernel
+def wrap_positions_kernel(
+    period: wp.vec2,
+    coords_per_world: int,
+    bodies_per_world: int,
+    # in-out
+    joint_q: wp.array[wp.float32],
+    body_q: wp.array[wp.transform],
+):
+    """Move each world whose trunk has left the tile [-period / 2, period / 2] back by whole periods.
+
+    Shifts the trunk position and every body pose in x and y; velocities and joint angles are untouched.
+    """
+    w = wp.tid()
+    q0 = w * coords_per_world
+    shift_x = -period[0] * wp.round(joint_q[q0] / period[0])
+    shift_y = -period[1] * wp.round(joint_q[q0 + 1] / period[1])
+    if shift_x == 0.0 and shift_y == 0.0:
+        return
+    joint_q[q0] = joint_q[q0] + shift_x
+    joint_q[q0 + 1] = joint_q[q0 + 1] + shift_y
+    shift = wp.vec3(shift_x, shift_y, 0.0)
+    for b in range(w * bodies_per_world, (w + 1) * bodies_per_world):
+        pose = body_q[b]
+        body_q[b] = wp.transform(wp.transform_get_translation(pose) + shift, wp.transform_get_rotation(pose))

@@ -1,7 +1,9 @@
 """A small MCAP writer and reader for JSON messages stamped with simulation time.
 
-Every channel carries JSON messages (``message_encoding="json"``) described by a JSON schema
-(``schema_encoding="jsonschema"``), so Foxglove shows them without any plugin. Log and publish times are
+Channels carry JSON messages (``message_encoding="json"``) described by a JSON schema
+(``schema_encoding="jsonschema"``), so Foxglove shows them without any plugin; channels of messages that
+the caller encodes (:meth:`McapWriter.add_encoded_channel`, e.g. foxglove-sdk's protobuf
+``foxglove.SceneUpdate``) are written too, and skipped by the reader. Log and publish times are
 the simulation time in nanoseconds, ``int(round(t_s * 1e9))``, not the wall clock.
 
 Writing::
@@ -195,8 +197,8 @@ class McapWriter:
         self._writer.start(profile=profile, library="legged_thermal")
         if metadata:
             self._writer.add_metadata(METADATA_NAME, {str(k): str(v) for k, v in metadata.items()})
-        self._schema_ids: dict[tuple[str, str], int] = {}
-        self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema JSON)
+        self._schema_ids: dict[tuple[str, str, bytes], int] = {}  # (name, encoding, data) -> id
+        self._channels: dict[str, tuple[int, tuple[str, str, bytes, str]]] = {}  # topic -> (id, schema)
         self._sequence: dict[str, int] = {}
         self._flush_every_s = flush_every_s
         self._last_flush = time.monotonic()
@@ -226,27 +228,38 @@ class McapWriter:
         Raises:
             ValueError: If ``topic`` is registered with a different schema.
         """
+        schema = json.dumps(json_schema, sort_keys=True).encode()
+        self.add_encoded_channel(topic, schema_name, "jsonschema", schema, message_encoding="json")
+
+    def add_encoded_channel(
+        self, topic: str, schema_name: str, schema_encoding: str, schema: bytes, *, message_encoding: str
+    ) -> None:
+        """Register a channel of messages that the caller encodes, as :meth:`add_channel`; e.g. foxglove-sdk's
+        ``foxglove.SceneUpdate``: both encodings ``"protobuf"``, ``schema`` its FileDescriptorSet.
+
+        Raises:
+            ValueError: If ``topic`` is registered with a different schema.
+        """
         self._check_open()
-        schema_text = json.dumps(json_schema, sort_keys=True)
+        key = (schema_name, schema_encoding, bytes(schema))
         if topic in self._channels:
-            if self._channels[topic][1] != schema_text:
+            if self._channels[topic][1] != (*key, message_encoding):
                 raise ValueError(f"topic '{topic}' is already registered with a different schema")
             return
-        key = (schema_name, schema_text)
         if key not in self._schema_ids:
             with _sigint_deferred():
                 self._schema_ids[key] = self._writer.register_schema(
-                    name=schema_name, encoding="jsonschema", data=schema_text.encode()
+                    name=schema_name, encoding=schema_encoding, data=key[2]
                 )
         with _sigint_deferred():
             channel_id = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=self._schema_ids[key]
+                topic=topic, message_encoding=message_encoding, schema_id=self._schema_ids[key]
             )
-        self._channels[topic] = (channel_id, schema_text)
+        self._channels[topic] = (channel_id, (*key, message_encoding))
         self._sequence[topic] = 0
 
     def log(self, topic: str, t_s: float, message: Mapping[str, Any]) -> None:
-        """Write one message.
+        """Write one JSON message.
 
         Args:
             topic: A topic registered with :meth:`add_channel`.
@@ -257,17 +270,18 @@ class McapWriter:
             TopicNotFoundError: If ``topic`` is not registered.
             ValueError: If ``t_s`` is negative (MCAP times are unsigned).
         """
-        self._check_open()
-        if topic not in self._channels:
-            raise TopicNotFoundError(
-                f"topic '{topic}' is not registered{closest(topic, self.topics)}; "
-                f"registered: {self.topics}; call add_channel first"
-            )
+        self._channel_id(topic)  # an unknown topic fails before the message is converted
+        if self._channels[topic][1][3] != "json":
+            raise ValueError(f"topic '{topic}' is not a JSON channel: write it with log_encoded")
+        data = json.dumps(to_jsonable(message), separators=(",", ":"), allow_nan=False).encode()
+        self.log_encoded(topic, t_s, data)
+
+    def log_encoded(self, topic: str, t_s: float, data: bytes) -> None:
+        """Write one message encoded by the caller (JSON bytes on a JSON channel); as :meth:`log`."""
+        channel_id = self._channel_id(topic)
         stamp = time_ns(t_s)
         if stamp < 0:
             raise ValueError(f"time must be non-negative, got {t_s} s on topic '{topic}'")
-        data = json.dumps(to_jsonable(message), separators=(",", ":"), allow_nan=False).encode()
-        channel_id = self._channels[topic][0]
         with _sigint_deferred():
             self._writer.add_message(
                 channel_id=channel_id,
@@ -325,6 +339,15 @@ class McapWriter:
         if self._closed:
             raise RuntimeError(f"MCAP writer for {self.path} is closed")
 
+    def _channel_id(self, topic: str) -> int:
+        self._check_open()
+        if topic not in self._channels:
+            raise TopicNotFoundError(
+                f"topic '{topic}' is not registered{closest(topic, self.topics)}; "
+                f"registered: {self.topics}; call add_channel first"
+            )
+        return self._channels[topic][0]
+
 
 # ----------------------------------------------------------------------------------------------------------
 # Reading
@@ -355,7 +378,7 @@ def _scan(
             for record in StreamReader(stream, validate_crcs=True).records:
                 if isinstance(record, Channel):
                     channels[record.id] = record
-                    if wanted is None or record.topic in wanted:
+                    if record.message_encoding == "json" and (wanted is None or record.topic in wanted):
                         messages.setdefault(record.topic, [])
                 elif isinstance(record, Metadata):
                     metadata[record.name] = dict(record.metadata)
@@ -363,7 +386,7 @@ def _scan(
                     channel = channels.get(record.channel_id)
                     if channel is None:
                         raise McapError(f"message on unknown channel id {record.channel_id}")
-                    if channel.topic not in messages or channel.message_encoding != "json":
+                    if channel.topic not in messages:
                         continue
                     messages[channel.topic].append((record.log_time * 1e-9, json.loads(record.data)))
                     count += 1

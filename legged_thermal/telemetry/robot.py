@@ -18,6 +18,9 @@ JSON with a JSON schema, stamped with simulation time:
 - ``/tf`` (foxglove.FrameTransforms): world -> ``env{i}/base`` and world -> ``env{i}/<link>`` for every
   link, all logged envs in one message.
 
+With a :class:`~legged_thermal.telemetry.scene.RobotScene` (``scene=``) it also writes the 3D scene:
+``/env{i}/scene`` and ``/terrain`` (foxglove.SceneUpdate, protobuf; see that module).
+
 J is ``len(joint_names)`` (12 on the A1), F is ``len(foot_names)`` (4). Frame ids are prefixed with the
 env so that several robots can share Foxglove's 3D panel; the root frame is ``"world"``. Every link
 transform is given from the world (the simulator's body poses are world poses), so the tree is flat.
@@ -30,23 +33,21 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from legged_thermal.registry import closest
-from legged_thermal.telemetry.mcap_log import (
-    SCALARS_SCHEMA,
-    SCALARS_SCHEMA_NAME,
-    McapWriter,
-    TopicNotFoundError,
-    read_mcap,
-    stack_messages,
-    time_ns,
-)
+from legged_thermal.sim.robot import FOOT_NAMES
+from legged_thermal.telemetry.mcap_log import TopicNotFoundError, read_mcap, stack_messages, time_ns
+from legged_thermal.telemetry.schemas import FRAME_TRANSFORMS_SCHEMA, ROBOT_TOPICS, TF_TOPIC, env_topic
+
+if TYPE_CHECKING:
+    from legged_thermal.telemetry.live import TelemetrySink
+    from legged_thermal.telemetry.scene import RobotScene
 
 WORLD_FRAME = "world"
-DEFAULT_FOOT_NAMES = ("FR_foot", "FL_foot", "RR_foot", "RL_foot")
+DEFAULT_FOOT_NAMES = tuple(FOOT_NAMES)
 
 SNAPSHOT_KEYS: dict[str, tuple[str, ...]] = {
     "joint_pos": ("J",),
@@ -69,156 +70,6 @@ SNAPSHOT_KEYS: dict[str, tuple[str, ...]] = {
 J joints, F feet, B links. The snapshot also holds ``"reward_terms"``: ``{name: (N,)}``."""
 
 # ----------------------------------------------------------------------------------------------------------
-# Schemas
-# ----------------------------------------------------------------------------------------------------------
-
-
-def _numbers(description: str) -> dict[str, Any]:
-    return {"type": "array", "items": {"type": ["number", "null"]}, "description": description}
-
-
-def _number(description: str) -> dict[str, Any]:
-    return {"type": ["number", "null"], "description": description}
-
-
-def _object(title: str, properties: dict[str, Any], description: str) -> dict[str, Any]:
-    return {
-        "title": title,
-        "description": description,
-        "type": "object",
-        "properties": properties,
-        "required": list(properties),
-    }
-
-
-_NAMES = {"type": "array", "items": {"type": "string"}, "description": "Joint names"}
-
-JOINT_STATES_SCHEMA = _object(
-    "legged_thermal.JointStates",
-    {
-        "name": _NAMES,
-        "position": _numbers("Joint positions [rad]"),
-        "velocity": _numbers("Joint velocities [rad/s]"),
-        "torque": _numbers("Joint torques [N*m]"),
-        "target": _numbers("PD position targets [rad]"),
-    },
-    "Joint state of one robot",
-)
-MOTOR_TEMPERATURE_SCHEMA = _object(
-    "legged_thermal.MotorTemperature",
-    {
-        "name": _NAMES,
-        "temperature_C": _numbers("Motor (winding) temperatures [degC]"),
-        "dTdt_K_per_min": _numbers("Rates of temperature change [K/min]"),
-        "overheat": {"type": "array", "items": {"type": "boolean"}, "description": "Motor over its limit"},
-    },
-    "Motor temperatures of one robot",
-)
-_VECTOR3 = _numbers("x, y, z")
-BASE_SCHEMA = _object(
-    "legged_thermal.BaseState",
-    {
-        "position": _numbers("Base position in the world frame [m]"),
-        "orientation": _object(
-            "foxglove.Quaternion",
-            {axis: _number(f"{axis} value") for axis in "xyzw"},
-            "Base orientation, body to world",
-        ),
-        "lin_vel_body": _numbers("Base linear velocity in the body frame [m/s]"),
-        "ang_vel_body": _numbers("Base angular velocity in the body frame [rad/s]"),
-        "roll": _number("ZYX Euler roll [rad]"),
-        "pitch": _number("ZYX Euler pitch [rad]"),
-        "yaw": _number("ZYX Euler yaw [rad]"),
-        "height": _number("Base height: world z of the base [m]"),
-    },
-    "Floating-base state of one robot",
-)
-COMMAND_SCHEMA = _object(
-    "legged_thermal.Command",
-    {
-        "vx": _number("Forward velocity command [m/s]"),
-        "vy": _number("Lateral velocity command [m/s]"),
-        "yaw_rate": _number("Yaw rate command [rad/s]"),
-    },
-    "Velocity command of one robot",
-)
-FOOT_CONTACT_SCHEMA = _object(
-    "legged_thermal.FootContact",
-    {
-        "name": {"type": "array", "items": {"type": "string"}, "description": "Foot names"},
-        "force": {"type": "array", "items": _VECTOR3, "description": "Contact forces, world frame [N]"},
-    },
-    "Foot contact forces of one robot",
-)
-OVERHEAT_SCHEMA = _object(
-    "legged_thermal.Overheat",
-    {
-        "tripped": {"type": "boolean", "description": "Any motor over its temperature limit"},
-        "hottest_motor": {"type": "string", "description": "Name of the hottest motor's joint"},
-        "max_temperature_C": _number("Temperature of the hottest motor [degC]"),
-    },
-    "Overheat protection state of one robot",
-)
-_TIME = _object(
-    "time",
-    {
-        "sec": {"type": "integer", "minimum": 0},
-        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-    },
-    "Timestamp of transform",
-)
-FRAME_TRANSFORMS_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.FrameTransforms",
-    "description": "An array of FrameTransform messages",
-    "type": "object",
-    "properties": {
-        "transforms": {
-            "type": "array",
-            "items": _object(
-                "foxglove.FrameTransform",
-                {
-                    "timestamp": _TIME,
-                    "parent_frame_id": {"type": "string", "description": "Name of the parent frame"},
-                    "child_frame_id": {"type": "string", "description": "Name of the child frame"},
-                    "translation": _object(
-                        "foxglove.Vector3",
-                        {axis: {"type": "number"} for axis in "xyz"},
-                        "Translation component of the transform",
-                    ),
-                    "rotation": _object(
-                        "foxglove.Quaternion",
-                        {axis: {"type": "number"} for axis in "xyzw"},
-                        "Rotation component of the transform",
-                    ),
-                },
-                "A transform between two reference frames in 3D space",
-            ),
-            "description": "Array of transforms",
-        }
-    },
-    "required": ["transforms"],
-}
-"""Foxglove's ``foxglove.FrameTransforms`` JSON schema, with ``required`` lists added."""
-
-TF_TOPIC = "/tf"
-ROBOT_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
-    "joint_states": ("legged_thermal.JointStates", JOINT_STATES_SCHEMA),
-    "motor_temperature": ("legged_thermal.MotorTemperature", MOTOR_TEMPERATURE_SCHEMA),
-    "base": ("legged_thermal.BaseState", BASE_SCHEMA),
-    "command": ("legged_thermal.Command", COMMAND_SCHEMA),
-    "foot_contact": ("legged_thermal.FootContact", FOOT_CONTACT_SCHEMA),
-    "reward_terms": (SCALARS_SCHEMA_NAME, SCALARS_SCHEMA),
-    "overheat": ("legged_thermal.Overheat", OVERHEAT_SCHEMA),
-}
-"""Per-env channels: name (topic ``/env{i}/<name>``) -> (schema name, JSON schema)."""
-
-
-def env_topic(env_id: int, name: str) -> str:
-    """Topic of a per-env channel, e.g. ``env_topic(0, "joint_states") == "/env0/joint_states"``."""
-    return f"/env{env_id}/{name}"
-
-
-# ----------------------------------------------------------------------------------------------------------
 # Writing
 # ----------------------------------------------------------------------------------------------------------
 
@@ -239,7 +90,7 @@ def quat_to_rpy(quat_xyzw: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
-def _to_numpy(value: Any) -> np.ndarray:
+def to_numpy(value: Any) -> np.ndarray:
     """An array or tensor as a CPU numpy array (one device-to-host copy for a tensor)."""
     if hasattr(value, "detach") and hasattr(value, "cpu"):
         return value.detach().cpu().numpy()
@@ -263,11 +114,13 @@ class RobotTelemetry:
     """Writes the channels listed in the module docstring for a few environments of a batch.
 
     Args:
-        writer: An open writer; the channels are registered on it here.
+        writer: An open :class:`~legged_thermal.telemetry.McapWriter`, a live server or both (a
+            :class:`~legged_thermal.telemetry.live.TelemetrySink`); the channels are registered on it here.
         joint_names: Joint names in the order of the snapshot's joint arrays (J of them).
         link_names: Link names in the order of ``body_pos_w`` / ``body_quat_xyzw`` (B of them).
         env_ids: Rows of the batch to log, e.g. ``[0, 1]``.
         foot_names: Foot names in the order of ``foot_contact_force`` (F of them).
+        scene: The robot's 3D scene, written with every step when given.
 
     Raises:
         ValueError: If ``env_ids`` is empty or repeats an id, or a link is named ``"base"`` (that frame
@@ -276,12 +129,13 @@ class RobotTelemetry:
 
     def __init__(
         self,
-        writer: McapWriter,
+        writer: TelemetrySink,
         joint_names: Sequence[str],
         link_names: Sequence[str],
         env_ids: Sequence[int],
         *,
         foot_names: Sequence[str] = DEFAULT_FOOT_NAMES,
+        scene: RobotScene | None = None,
     ) -> None:
         if not env_ids or len(set(env_ids)) != len(env_ids):
             raise ValueError(f"env_ids must be a non-empty list of distinct ids, got {list(env_ids)}")
@@ -297,6 +151,9 @@ class RobotTelemetry:
             for name, (schema_name, schema) in ROBOT_TOPICS.items():
                 writer.add_channel(env_topic(env_id, name), schema_name, schema)
         writer.add_channel(TF_TOPIC, "foxglove.FrameTransforms", FRAME_TRANSFORMS_SCHEMA)
+        self.scene = scene
+        if scene is not None:
+            scene.add_channels(writer, self.env_ids)
 
     def _check_keys(self, snapshot: Mapping[str, Any]) -> None:
         expected = [*SNAPSHOT_KEYS, "reward_terms"]
@@ -320,7 +177,7 @@ class RobotTelemetry:
             raise ValueError(
                 f"snapshot['{key}'] has shape {tuple(shape)}, expected (N, {', '.join(map(str, expected))})"
             )
-        return _to_numpy(value[self.env_ids])
+        return to_numpy(value[self.env_ids])
 
     def log_step(self, t_s: float, snapshot: Mapping[str, Any]) -> None:
         """Write one message on every channel for every logged env.
@@ -411,6 +268,8 @@ class RobotTelemetry:
                     _transform(stamp, f"env{env_id}/{self.link_names[link]}", position, link_quat)
                 )
         log(TF_TOPIC, t_s, {"transforms": transforms})
+        if self.scene is not None:
+            self.scene.log(self.writer, t_s, self.env_ids, rows)
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -20,53 +20,30 @@ PyTorch on other streams must synchronise themselves.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import torch
 
 from legged_thermal.masks import assign_rows, rows
-from legged_thermal.resources import resource_path
 from legged_thermal.sim.config import SimConfig
 from legged_thermal.sim.contacts import ContactFlags
-from legged_thermal.sim.terrain import HeightfieldTerrain, make_heightfield, spawn_grid
-
-JOINT_NAMES = [f"{leg}_{part}" for leg in ("FR", "FL", "RR", "RL") for part in ("hip", "thigh", "calf")]
-FOOT_NAMES = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
-THIGH_NAMES = ["FR_thigh", "FL_thigh", "RR_thigh", "RL_thigh"]
-FOOT_OFFSET = (0.0, 0.0, -0.2)
-"""Foot sphere centre in the calf frame [m]."""
-
-
-def a1_mjcf_path() -> Path:
-    """Path of the packaged A1 MJCF."""
-    return resource_path("robots", "a1", "a1.xml")
-
-
-def default_joint_pos() -> torch.Tensor:
-    """Default standing pose [rad], (12,) on the CPU.
-
-    Hip -0.1 right / +0.1 left, thigh 0.8 front / 1.0 rear, calf -1.5.
-    """
-    pose = []
-    for leg in ("FR", "FL", "RR", "RL"):
-        pose += [0.1 if leg[1] == "L" else -0.1, 0.8 if leg[0] == "F" else 1.0, -1.5]
-    return torch.tensor(pose, dtype=torch.float32)
+from legged_thermal.sim.joint_params import NewtonJointParams
+from legged_thermal.sim.newton_hooks import NewtonHooks
+from legged_thermal.sim.newton_model import build_model, capacity_overflow_mask, contact_slots, make_solver
+from legged_thermal.sim.robot import (
+    CONTACT_SLOTS,
+    DELAY_SLOTS,
+    FOOT_NAMES,
+    FOOT_OFFSET,
+    JOINT_NAMES,
+    NUM_FEET,
+    NUM_JOINTS,
+    default_joint_pos,
+)
+from legged_thermal.sim.rotations import quat_rotate
+from legged_thermal.sim.terrain import GroundQueries, HeightfieldTerrain, make_ground
 
 
-def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Rotate vectors ``v`` (..., 3) by unit quaternions ``q`` (..., 4) in (x, y, z, w) order."""
-    xyz, w = q[..., :3], q[..., 3:4]
-    t = 2.0 * torch.cross(xyz, v, dim=-1)
-    return v + w * t + torch.cross(xyz, t, dim=-1)
-
-
-def quat_rotate_inverse(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Rotate vectors ``v`` (..., 3) by the inverse of unit quaternions ``q`` (..., 4), (x, y, z, w)."""
-    return quat_rotate(torch.cat([-q[..., :3], q[..., 3:4]], dim=-1), v)
-
-
-class A1Sim(ContactFlags):
+class A1Sim(NewtonHooks, GroundQueries, ContactFlags):
     """``num_envs`` A1 robots, each in its own Newton world, stepped together; a
     :class:`legged_thermal.sim.backend.SimBackend`.
 
@@ -110,25 +87,13 @@ class A1Sim(ContactFlags):
         """(12,) default standing pose [rad]."""
         n = num_envs
 
-        # --- spawn points and terrain ----------------------------------------------------------
-        origins = spawn_grid(n, cfg.env_spacing)
-        self.terrain: HeightfieldTerrain | None = None
-        if cfg.terrain == "heightfield":
-            span = origins[:, :2].max(axis=0) - origins[:, :2].min(axis=0) + 2.0 * cfg.hfield_border
-            self.terrain = make_heightfield(
-                float(span[0]),
-                float(span[1]),
-                cell=cfg.hfield_cell_size,
-                height_noise=cfg.height_noise,
-                max_slope=cfg.max_slope,
-                seed=seed,
-            )
-            origins[:, 2] = self.terrain.height_at(origins[:, :2])
+        # --- spawn points, terrain, model ------------------------------------------------------
+        origins, self.terrain = make_ground(cfg, n, seed)
+        self.terrain: HeightfieldTerrain | None
+        """The heightfield (periodic; :mod:`legged_thermal.sim.terrain`), or None for the plane z = 0."""
         self.env_origins = torch.as_tensor(origins, device=self.device)
         """(N, 3) spawn points [m], world frame; z is the terrain height there."""
-
-        # --- model -----------------------------------------------------------------------------
-        self.model = self._build_model(origins)
+        self.model = build_model(cfg, n, origins, self.terrain, self._wp_device)
         model = self.model
         self._bodies_per_world = model.body_count // n
         self._coords_per_world = model.joint_coord_count // n
@@ -146,23 +111,9 @@ class A1Sim(ContactFlags):
         self.joint_limits = torch.as_tensor(np.stack(limits, axis=1), device=self.device)
         """(12, 2) joint position limits [rad]: lower, upper (from the MJCF ranges)."""
 
-        self.solver = newton.solvers.SolverMuJoCo(
-            model,
-            solver="newton",
-            integrator="implicitfast",
-            cone="pyramidal",
-            iterations=cfg.solver_iterations,
-            ls_iterations=cfg.ls_iterations,
-            nconmax=cfg.nconmax,
-            njmax=cfg.njmax,
-            use_mujoco_contacts=True,
-            kinematic_switchable_roots=False,  # no unused per-world weld constraints
-        )
-        # Convergence notices ("solver iterations limit reached") are expected at a small iteration cap;
-        # keep the genuine capacity-overflow warnings.
-        overflow = self.solver._mujoco_warp.OverflowType
-        opt = self.solver.mjw_model.opt
-        opt.warn_overflow = int(opt.warn_overflow) & ~int(overflow.ITERATIONS | overflow.LS_ITERATIONS)
+        self.solver = make_solver(model, cfg)
+        self._capacity_mask = capacity_overflow_mask(self.solver)
+        self._joint_params = NewtonJointParams(model, n)
 
         self.state_0 = model.state()
         self.state_1 = model.state()
@@ -190,88 +141,31 @@ class A1Sim(ContactFlags):
     # construction
     # ------------------------------------------------------------------------------------------
 
-    def _build_model(self, origins: np.ndarray):
-        newton, cfg = self._newton, self.cfg
-        template = newton.ModelBuilder()
-        newton.solvers.SolverMuJoCo.register_custom_attributes(template)
-        # MuJoCo-style contacts: no detection envelope beyond touching (fewer, cheaper contacts).
-        template.default_shape_cfg.gap = 0.0
-        template.default_shape_cfg.margin = 0.0
-        template.add_mjcf(str(a1_mjcf_path()), enable_self_collisions=False)
-        if self.terrain is not None:
-            self._trunk_box_to_capsule(template)
-
-        builder = newton.ModelBuilder(gravity=(0.0, 0.0, cfg.gravity))
-        newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
-        builder.replicate(template, self.num_envs)
-        ground_cfg = newton.ModelBuilder.ShapeConfig(mu=cfg.ground_friction, gap=0.0, margin=0.0)
-        if self.terrain is None:
-            builder.add_ground_plane(cfg=ground_cfg)
-        else:
-            heights = self.terrain.heights
-            field = newton.Heightfield(
-                data=heights,
-                nrow=heights.shape[0],
-                ncol=heights.shape[1],
-                hx=self.terrain.half_x,
-                hy=self.terrain.half_y,
-                min_z=float(heights.min()),
-                max_z=float(heights.max()),
-            )
-            builder.add_shape_heightfield(heightfield=field, cfg=ground_cfg, label="terrain")
-            # Flat ground just below the heightfield for robots that walk off its edge.
-            builder.add_ground_plane(height=float(heights.min()) - 0.005, cfg=ground_cfg)
-        model = builder.finalize(device=self._wp_device)
-        # Start every world at its spawn point (the solver's reference configuration uses model.joint_q).
-        joint_q = model.joint_q.numpy().reshape(self.num_envs, -1)
-        joint_q[:, 0:3] = origins + np.array([0.0, 0.0, cfg.base_init_height], dtype=np.float32)
-        joint_q[:, 7:19] = default_joint_pos().numpy()
-        model.joint_q.assign(joint_q.reshape(-1))
-        return model
-
-    def _trunk_box_to_capsule(self, template) -> None:
-        """Replace the trunk box collider by a capsule along x (heightfield terrain only).
-
-        MuJoCo-Warp 3.17's box-heightfield collision returns spurious deep contacts with downward
-        normals (checked against MuJoCo C on the same scene), which launch a fallen robot; capsule-
-        and sphere-heightfield contacts are sound. The capsule (radius 0.05 m, total length 0.25 m)
-        spans the box's length and approximates its 0.08 x 0.114 m cross-section.
-        """
-        wp = self._wp
-        index = next(i for i, lbl in enumerate(template.shape_label) if lbl.split("/")[-1] == "trunk")
-        radius, half_length = 0.05, 0.125 - 0.05
-        template.shape_type[index] = self._newton.GeoType.CAPSULE
-        template.shape_scale[index] = wp.vec3(radius, half_length, 0.0)
-        position = wp.transform_get_translation(template.shape_transform[index])
-        z_to_x = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), 0.5 * np.pi)
-        template.shape_transform[index] = wp.transform(position, z_to_x)
-        template.shape_collision_radius[index] = radius + half_length
-
     def _init_buffers(self, record_substeps: bool) -> None:
         wp, n, dec = self._wp, self.num_envs, self.cfg.decimation
         dev = self._wp_device
-        k = self._kernels
         # Reset defaults on the device once: a host-to-device copy per reset would stall the GPU queue.
         self._default_base_pos = torch.tensor([0.0, 0.0, self.cfg.base_init_height], device=self.device)
         self._identity_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.device)
-        self._targets_in = wp.zeros((n, k.NUM_JOINTS), dtype=wp.float32, device=dev)
-        self._history = wp.zeros((k.DELAY_SLOTS, n, k.NUM_JOINTS), dtype=wp.float32, device=dev)
+        self._targets_in = wp.zeros((n, NUM_JOINTS), dtype=wp.float32, device=dev)
+        self._history = wp.zeros((DELAY_SLOTS, n, NUM_JOINTS), dtype=wp.float32, device=dev)
         self._delay = wp.zeros(n, dtype=wp.int32, device=dev)
-        self._strength = wp.ones((n, k.NUM_JOINTS), dtype=wp.float32, device=dev)
-        self._tau_sq_sum = wp.zeros((n, k.NUM_JOINTS), dtype=wp.float32, device=dev)
-        self._joint_torque = wp.zeros((n, k.NUM_JOINTS), dtype=wp.float32, device=dev)
-        self._torque_rms = wp.zeros((n, k.NUM_JOINTS), dtype=wp.float32, device=dev)
+        self._strength = wp.ones((n, NUM_JOINTS), dtype=wp.float32, device=dev)
+        self._tau_sq_sum = wp.zeros((n, NUM_JOINTS), dtype=wp.float32, device=dev)
+        self._joint_torque = wp.zeros((n, NUM_JOINTS), dtype=wp.float32, device=dev)
+        self._torque_rms = wp.zeros((n, NUM_JOINTS), dtype=wp.float32, device=dev)
         self._base_lin_vel_w = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._base_lin_vel_b = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._base_ang_vel_b = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._projected_gravity_b = wp.zeros(n, dtype=wp.vec3, device=dev)
-        self._foot_pos_w = wp.zeros((n, k.NUM_FEET), dtype=wp.vec3, device=dev)
-        self._foot_vel_w = wp.zeros((n, k.NUM_FEET), dtype=wp.vec3, device=dev)
-        self._slot_force = wp.zeros((n, k.CONTACT_SLOTS), dtype=wp.vec3, device=dev)
+        self._foot_pos_w = wp.zeros((n, NUM_FEET), dtype=wp.vec3, device=dev)
+        self._foot_vel_w = wp.zeros((n, NUM_FEET), dtype=wp.vec3, device=dev)
+        self._slot_force = wp.zeros((n, CONTACT_SLOTS), dtype=wp.vec3, device=dev)
         self._world_mask = wp.zeros(n + 1, dtype=wp.bool, device=dev)
+        self._capacity_overflow = wp.zeros(n, dtype=wp.int32, device=dev)
         self._log = None
         if record_substeps:
-            self._log = [wp.zeros((dec, n, k.NUM_JOINTS), dtype=wp.float32, device=dev) for _ in range(3)]
+            self._log = [wp.zeros((dec, n, NUM_JOINTS), dtype=wp.float32, device=dev) for _ in range(3)]
 
     def _init_views(self) -> None:
         wp, n = self._wp, self.num_envs
@@ -328,6 +222,9 @@ class A1Sim(ContactFlags):
         self._delay_t = t(self._delay)
         self._strength_t = t(self._strength)
         self._world_mask_t = t(self._world_mask)
+        self.contact_overflow = t(self._capacity_overflow)
+        """(N,) int32: MuJoCo-Warp capacity-overflow bits (``newton_model.CAPACITY_OVERFLOWS``) raised in
+        any substep of the last control step; nonzero means contacts or constraint rows were dropped."""
         self._tau_sq_sum_t = t(self._tau_sq_sum)
         if self._log is not None:
             self.substep_joint_pos, self.substep_joint_vel, self.substep_torque = (t(a) for a in self._log)
@@ -348,19 +245,10 @@ class A1Sim(ContactFlags):
 
     def _init_contact_slots(self) -> None:
         """Map MuJoCo geoms to force rows (0-3 feet, 4 trunk, 5-8 thighs) and find the robot colliders."""
-        labels = [lbl.split("/")[-1] for lbl in self.model.shape_label[: self._shapes_per_world]]
-        slot_of_name = {name: i for i, name in enumerate(FOOT_NAMES)} | {"trunk": 4}
-        slot_of_name |= {name: 5 + i for i, name in enumerate(THIGH_NAMES)}
-        missing = set(slot_of_name) - set(labels)
-        assert not missing, f"colliders missing from the A1 model: {missing}"
-        geom_to_shape = self.solver.mjc_geom_to_newton_shape.numpy()[0]
-        geom_slot = np.full(len(geom_to_shape), -1, dtype=np.int32)
-        for geom, shape in enumerate(geom_to_shape):
-            if 0 <= shape < self._shapes_per_world:
-                geom_slot[geom] = slot_of_name.get(labels[shape], -1)
+        geom_slot, colliders = contact_slots(self.model, self.solver, self._shapes_per_world)
         self._geom_slot = self._wp.array(geom_slot, dtype=self._wp.int32, device=self._wp_device)
         self._is_collider = torch.zeros(self._shapes_per_world, dtype=torch.bool, device=self.device)
-        self._is_collider[[labels.index(name) for name in slot_of_name]] = True
+        self._is_collider[colliders] = True
 
     # ------------------------------------------------------------------------------------------
     # stepping
@@ -394,19 +282,22 @@ class A1Sim(ContactFlags):
         wp, k, cfg, n = self._wp, self._kernels, self.cfg, self.num_envs
         dev = self._wp_device
         wp.launch(
-            k.push_targets_kernel, dim=(n, k.NUM_JOINTS), inputs=[self._targets_in, self._history], device=dev
+            k.push_targets_kernel, dim=(n, NUM_JOINTS), inputs=[self._targets_in, self._history], device=dev
         )
         log = self._log if self._log is not None else [None, None, None]
+        self._capacity_overflow.zero_()
         for substep in range(cfg.decimation):
             wp.launch(
                 k.pd_torque_kernel,
-                dim=(n, k.NUM_JOINTS),
+                dim=(n, NUM_JOINTS),
                 inputs=[
                     self.state_0.joint_q,
                     self.state_0.joint_qd,
                     self._history,
                     self._delay,
                     self._strength,
+                    self._joint_params.kp_scale_wp,
+                    self._joint_params.kd_scale_wp,
                     cfg.kp,
                     cfg.kd,
                     cfg.torque_limit,
@@ -419,10 +310,25 @@ class A1Sim(ContactFlags):
                 device=dev,
             )
             self.solver.step(self.state_0, self.state_1, self.control, None, cfg.sim_dt)
+            wp.launch(
+                k.collect_overflow_kernel,
+                dim=n,
+                inputs=[self.solver.mjw_data.overflow, self._capacity_mask],
+                outputs=[self._capacity_overflow],
+                device=dev,
+            )
             if cfg.decimation % 2 == 1 and substep == cfg.decimation - 1:
                 self.state_0.assign(self.state_1)  # keep state_0 the same object (views, graph)
             else:
                 self.state_0, self.state_1 = self.state_1, self.state_0
+        if cfg.terrain_wrap:
+            wp.launch(
+                k.wrap_positions_kernel,
+                dim=n,
+                inputs=[wp.vec2(*self.terrain.period), self._coords_per_world, self._bodies_per_world],
+                outputs=[self.state_0.joint_q, self.state_0.body_q],
+                device=dev,
+            )
         self._update_derived(contacts=True)
 
     def _update_derived(self, *, contacts: bool) -> None:
@@ -532,93 +438,9 @@ class A1Sim(ContactFlags):
         )
         self._update_derived(contacts=False)
 
-    def set_payload(self, env_mask: torch.Tensor, mass_kg: torch.Tensor, com_offset_m: torch.Tensor) -> None:
-        """Add a payload to the trunk of the worlds in ``env_mask`` (replaces any earlier payload).
-
-        Trunk mass = nominal + ``mass_kg``; trunk CoM = nominal + ``com_offset_m`` (trunk frame). The
-        payload is taken to be spread like the trunk's own mass, so the trunk's inertia about its CoM is
-        the nominal one scaled by (nominal + payload) / nominal (no parallel-axis term).
-
-        The solver takes the new inertial properties at the next :meth:`step`, which recomputes MuJoCo's
-        mass-dependent constants of all worlds once however many hooks changed them (a few dozen kernel
-        launches: a cost per step for a term that runs at every reset).
-
-        Args:
-            env_mask: (N,) bool, the worlds to change.
-            mass_kg: (N,) payload mass [kg], >= 0.
-            com_offset_m: (N, 3) CoM displacement [m], trunk frame.
-        """
-        mask = env_mask.to(self.device)
-        mass = self._nominal_trunk_mass + mass_kg.to(self.device, torch.float32)
-        scale = (mass / self._nominal_trunk_mass).view(-1, 1, 1)
-        assign_rows(self._body_mass[:, 0], mask, mass)
-        assign_rows(self._body_inv_mass[:, 0], mask, 1.0 / mass)
-        com = self._nominal_trunk_com + com_offset_m.to(self.device, torch.float32)
-        assign_rows(self._body_com[:, 0], mask, com)
-        assign_rows(self._body_inertia[:, 0], mask, self._nominal_trunk_inertia * scale)
-        assign_rows(self._body_inv_inertia[:, 0], mask, self._nominal_trunk_inv_inertia / scale)
-        self._model_changes |= int(self._newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
-
-    def set_friction(self, env_mask: torch.Tensor, mu: torch.Tensor) -> None:
-        """Set the sliding friction coefficient of the robot's colliders (feet, trunk, thighs) [-].
-
-        The ground is shared by all worlds; the colliders have MuJoCo priority 1 over the ground, so
-        their coefficient is the one used in every ground contact of that world. The solver takes it at
-        the next :meth:`step` (as :meth:`set_payload`).
-
-        Args:
-            env_mask: (N,) bool, the worlds to change.
-            mu: (N,) friction coefficients.
-        """
-        selected = env_mask.to(self.device).view(-1, 1) & self._is_collider
-        mu_rows = mu.to(self.device, torch.float32).view(-1, 1)
-        self._shape_mu.copy_(torch.where(selected, mu_rows, self._shape_mu))
-        self._model_changes |= int(self._newton.ModelFlags.SHAPE_PROPERTIES)
-
-    def set_external_force(self, env_mask: torch.Tensor, force_w: torch.Tensor) -> None:
-        """Apply a persistent force at the trunk CoM of the worlds in ``env_mask``, every substep until
-        changed.
-
-        Args:
-            env_mask: (N,) bool, the worlds to change.
-            force_w: (N, 3) force [N], world frame (zero to remove).
-        """
-        mask = env_mask.to(self.device)
-        force = force_w.to(self.device, torch.float32)
-        wrench = torch.cat([force, torch.zeros_like(force)], dim=1)
-        for body_f in self._body_f:  # both states: the solver reads whichever is the input state
-            assign_rows(body_f[:, 0], mask, wrench)
-
-    def set_motor_strength(self, env_mask: torch.Tensor, scale: torch.Tensor) -> None:
-        """Scale the PD torque of each joint (before the clip at ``torque_limit``, which stays as is).
-
-        Args:
-            env_mask: (N,) bool, the worlds to change.
-            scale: (N, 12) multipliers [-].
-        """
-        assign_rows(self._strength_t, env_mask.to(self.device), scale.to(self.device, torch.float32))
-
-    def set_action_delay(self, env_mask: torch.Tensor, steps: torch.Tensor) -> None:
-        """Delay the joint targets of the worlds in ``env_mask`` by 0..3 control steps.
-
-        Args:
-            env_mask: (N,) bool, the worlds to change.
-            steps: (N,) integer delays; the PD law uses the targets given ``steps`` calls of
-                :meth:`step` ago (0: the current call's).
-        """
-        steps = steps.to(self.device).clamp(0, self._kernels.DELAY_SLOTS - 1).to(torch.int32)
-        assign_rows(self._delay_t, env_mask.to(self.device), steps)
-
     # ------------------------------------------------------------------------------------------
     # derived read-outs
     # ------------------------------------------------------------------------------------------
-
-    @property
-    def base_height(self) -> torch.Tensor:
-        """(N,) height of the trunk frame origin above the ground directly below it [m]."""
-        if self.terrain is None:
-            return self.base_pos[:, 2]
-        return self.base_pos[:, 2] - self.terrain_height(self.base_pos[:, :2])
 
     @property
     def external_force_w(self) -> torch.Tensor:
@@ -629,25 +451,3 @@ class A1Sim(ContactFlags):
     def total_mass(self) -> torch.Tensor:
         """(N,) robot mass including the payload [kg]."""
         return self._body_mass.sum(dim=1)
-
-    def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:
-        """Ground height [m] under world points ``xy`` (..., 2) [m]: bilinear on the heightfield, 0 on plane.
-
-        Points beyond the heightfield take the height of its nearest edge sample.
-        """
-        if self.terrain is None:
-            return torch.zeros(xy.shape[:-1], device=xy.device)
-        if not hasattr(self, "_terrain_heights"):
-            self._terrain_heights = torch.as_tensor(self.terrain.heights, device=self.device)
-        h = self._terrain_heights
-        cell = self.terrain.cell
-        u = ((xy[..., 0] + self.terrain.half_x) / cell).clamp(0.0, h.shape[1] - 1.000001)
-        v = ((xy[..., 1] + self.terrain.half_y) / cell).clamp(0.0, h.shape[0] - 1.000001)
-        c0, r0 = u.floor().long(), v.floor().long()
-        fu, fv = u - c0, v - r0
-        return (
-            h[r0, c0] * (1 - fu) * (1 - fv)
-            + h[r0, c0 + 1] * fu * (1 - fv)
-            + h[r0 + 1, c0] * (1 - fu) * fv
-            + h[r0 + 1, c0 + 1] * fu * fv
-        )

@@ -1,12 +1,14 @@
 """Plain-MuJoCo (C library, CPU) backend with the same interface as :class:`A1Sim`, for N >= 1 robots.
 
-For sim-to-sim checks, playback and CPU evaluation: it loads the same MJCF, adds a ground plane and runs
-the same PD law, action delay and RMS-torque computation in Python (numpy, vectorised over the robots)
-around ``mj_step``. Each robot has its own ``MjModel`` (payload and friction are per robot) and
-``MjData``; they are stepped one after the other on one CPU thread. Attributes have the names, shapes
-(leading dimension N), frames and conventions of :class:`legged_thermal.sim.A1Sim`, so environment and
-play code can drive either. Differences: CPU only, plane terrain only, every robot at the origin of its
-own world (``env_origins`` is zero).
+For sim-to-sim checks, playback and CPU evaluation: it loads the same MJCF, adds the same ground (the
+plane, or the same heightfield with the plane below it, the same trunk capsule on it and the same spawn
+points as :class:`legged_thermal.sim.A1Sim`) and runs the same PD law, action delay and RMS-torque
+computation in Python (numpy, vectorised over the robots) around ``mj_step``. Each robot has its own
+``MjModel`` (payload, friction and the joints' friction, damping and armature are per robot) and
+``MjData``; they are stepped one after the other on
+one CPU thread. Attributes have the names, shapes (leading dimension N), frames and conventions of
+:class:`legged_thermal.sim.A1Sim`, so environment and play code can drive either. Differences: CPU only;
+on the plane every robot is at the origin of its own world (``env_origins`` is zero).
 
 The state tensors are float32 CPU tensors that share memory with numpy arrays (``torch.from_numpy``);
 they are updated in place, so views of them stay valid.
@@ -23,22 +25,24 @@ import mujoco
 import numpy as np
 import torch
 
-from legged_thermal.sim.a1_sim import (
+from legged_thermal.sim.config import SimConfig
+from legged_thermal.sim.contacts import ContactFlags
+from legged_thermal.sim.robot import (
+    CALF_NAMES,
+    CONTACT_SLOTS,
+    DELAY_SLOTS,
     FOOT_NAMES,
     FOOT_OFFSET,
     JOINT_NAMES,
     THIGH_NAMES,
+    TRUNK_CAPSULE,
     a1_mjcf_path,
     default_joint_pos,
 )
-from legged_thermal.sim.config import SimConfig
-from legged_thermal.sim.contacts import ContactFlags
+from legged_thermal.sim.terrain import GroundQueries, HeightfieldTerrain, make_ground
 
-CALF_NAMES = ["FR_calf", "FL_calf", "RR_calf", "RL_calf"]
-DELAY_SLOTS = 4
-"""Ring of the last 4 joint-target vectors: delays of 0..3 control steps (as :class:`A1Sim`)."""
-NUM_SLOTS = 9
-"""Ground-contact force rows per robot: 4 feet, trunk, 4 thighs."""
+OVERFLOW_WARNINGS = (mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL)
+"""MuJoCo's warnings of a full contact or constraint buffer (contacts dropped)."""
 
 
 def _ids(env_mask: torch.Tensor) -> np.ndarray:
@@ -51,15 +55,15 @@ def _rows(x: torch.Tensor, ids: np.ndarray, width: int) -> np.ndarray:
     return x.detach().cpu().double().numpy().reshape(-1, width)[ids]
 
 
-class MujocoA1Sim(ContactFlags):
-    """N A1 robots on a plane in MuJoCo (C), stepped with the project's PD law; a
+class MujocoA1Sim(GroundQueries, ContactFlags):
+    """N A1 robots in MuJoCo (C), stepped with the project's PD law; a
     :class:`legged_thermal.sim.backend.SimBackend`.
 
     Args:
-        cfg: The same settings as for :class:`A1Sim` (terrain must be ``"plane"``).
+        cfg: The same settings as for :class:`A1Sim`.
         num_envs: Number of robots (each in its own MuJoCo model and data).
         device: Must be ``"cpu"``; tensors live on the CPU.
-        seed: Unused (kept for signature compatibility; the plane has no randomness).
+        seed: Seed of the terrain generator (the same terrain as :class:`A1Sim`'s for the same seed).
     """
 
     def __init__(self, cfg: SimConfig, num_envs: int = 1, device: str = "cpu", *, seed: int = 0) -> None:
@@ -67,9 +71,6 @@ class MujocoA1Sim(ContactFlags):
             raise ValueError(f"MujocoA1Sim needs num_envs >= 1, got {num_envs}")
         if torch.device(device).type != "cpu":
             raise ValueError(f"MujocoA1Sim runs on the CPU only, got device '{device}'")
-        if cfg.terrain != "plane":
-            raise ValueError(f"MujocoA1Sim supports the plane terrain only, got '{cfg.terrain}'")
-        del seed
         n = num_envs
         self.cfg = cfg
         self.num_envs = n
@@ -77,18 +78,16 @@ class MujocoA1Sim(ContactFlags):
         self.joint_names = list(JOINT_NAMES)
         self.foot_names = list(FOOT_NAMES)
         self.default_joint_pos = default_joint_pos()
-        self.env_origins = torch.zeros(n, 3)
-        """(N, 3) zero: every robot is at the origin of its own MuJoCo world."""
+        origins, self.terrain = make_ground(cfg, n, seed)
+        self.terrain: HeightfieldTerrain | None
+        """The heightfield (:mod:`legged_thermal.sim.terrain`), or None for the plane z = 0."""
+        self.env_origins = torch.zeros(n, 3) if self.terrain is None else torch.as_tensor(origins)
+        """(N, 3) spawn points [m], world frame, z the ground height there; zero on the plane (each robot
+        at the origin of its own MuJoCo world)."""
+        self._origins = self.env_origins.double().numpy()
 
         spec = mujoco.MjSpec.from_file(str(a1_mjcf_path()))
-        spec.worldbody.add_geom(
-            name="ground",
-            type=mujoco.mjtGeom.mjGEOM_PLANE,
-            size=[0.0, 0.0, 1.0],
-            contype=0,
-            conaffinity=1,  # robot colliders: contype 1, conaffinity 0
-            friction=[cfg.ground_friction, 0.005, 0.0001],
-        )
+        self._add_ground(spec)
         spec.option.timestep = cfg.sim_dt
         spec.option.gravity = [0.0, 0.0, cfg.gravity]
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -133,6 +132,8 @@ class MujocoA1Sim(ContactFlags):
 
         # Control state (float64).
         self._strength = np.ones((n, 12))
+        self._kp_scale = np.ones((n, 12))
+        self._kd_scale = np.ones((n, 12))
         self._history = np.zeros((DELAY_SLOTS, n, 12))
         self._delay = np.zeros(n, dtype=np.int64)
         self._env_index = np.arange(n)
@@ -174,7 +175,7 @@ class MujocoA1Sim(ContactFlags):
         """(N, 12) RMS of the PD torque over the last control step's substeps [Nm]."""
         self._foot_pos_w, self.foot_pos_w = buffer(4, 3)
         self._foot_vel_w, self.foot_vel_w = buffer(4, 3)
-        self._slot_force, slot_force = buffer(NUM_SLOTS, 3)
+        self._slot_force, slot_force = buffer(CONTACT_SLOTS, 3)
         self.foot_contact_force = slot_force[:, 0:4]
         """(N, 4, 3) ground force on each foot [N], world frame (last substep)."""
         self.trunk_contact_force = slot_force[:, 4]
@@ -182,10 +183,42 @@ class MujocoA1Sim(ContactFlags):
         self._body_pos_w, self.body_pos_w = buffer(nb - 1, 3)
         self._body_quat_w, self.body_quat_w = buffer(nb - 1, 4)
         self._external_force, self._external_force_t = buffer(3)
+        self._overflow = np.zeros(n, dtype=np.int32)
+        self.contact_overflow = torch.from_numpy(self._overflow)
+        """(N,) int32: 1 where MuJoCo warned of a full contact or constraint buffer during the last step."""
+        self._warning_count = np.zeros(n, dtype=np.int64)
 
         self.reset_envs(
             torch.ones(n, dtype=torch.bool), self.default_joint_pos.expand(n, -1), torch.zeros(n, 12)
         )
+
+    def _add_ground(self, spec: mujoco.MjSpec) -> None:
+        """The plane z = 0, or the heightfield as Newton's (``newton_model.build_model``) with the plane just
+        below it and the trunk box replaced by the same capsule."""
+        ground = {
+            "contype": 0,
+            "conaffinity": 1,  # robot colliders: contype 1, conaffinity 0
+            "friction": [self.cfg.ground_friction, 0.005, 0.0001],
+        }
+        plane = mujoco.mjtGeom.mjGEOM_PLANE
+        if self.terrain is None:
+            spec.worldbody.add_geom(name="ground", type=plane, size=[0.0, 0.0, 1.0], **ground)
+            return
+        data, low, high = self.terrain.normalised()
+        size = [self.terrain.half_x, self.terrain.half_y, max(high - low, 1e-4), 1e-4]
+        spec.add_hfield(
+            name="terrain", nrow=data.shape[0], ncol=data.shape[1], size=size, userdata=data.ravel()
+        )
+        hfield = mujoco.mjtGeom.mjGEOM_HFIELD
+        spec.worldbody.add_geom(
+            name="terrain", type=hfield, hfieldname="terrain", pos=[0.0, 0.0, low], **ground
+        )
+        below = [0.0, 0.0, self.terrain.plane_height]
+        spec.worldbody.add_geom(name="ground", type=plane, size=[0.0, 0.0, 1.0], pos=below, **ground)
+        trunk = spec.geom("trunk")
+        trunk.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+        trunk.size = [*TRUNK_CAPSULE, 0.0]
+        trunk.quat = [np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0]  # capsule axis z -> trunk x
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -210,7 +243,8 @@ class MujocoA1Sim(ContactFlags):
         history[1:] = history[:-1]
         history[0] = joint_targets.detach().cpu().numpy().reshape(self.num_envs, 12)
         target = history[self._delay, self._env_index]
-        kp_target = cfg.kp * target
+        kp, kd = cfg.kp * self._kp_scale, cfg.kd * self._kd_scale
+        kp_target = kp * target
         strength, lim = self._strength, cfg.torque_limit
         q, qd, tau, tau_sq = self._q, self._qd, self._tau, self._tau_sq
         q_views, qd_views, qfrc_views, pairs = self._q_views, self._qd_views, self._qfrc_views, self._pairs
@@ -220,7 +254,7 @@ class MujocoA1Sim(ContactFlags):
         tau_sq.fill(0.0)
         mj_step = mujoco.mj_step
         for _ in range(cfg.decimation):
-            np.multiply(strength, kp_target - cfg.kp * q - cfg.kd * qd, out=tau)
+            np.multiply(strength, kp_target - kp * q - kd * qd, out=tau)
             np.clip(tau, -lim, lim, out=tau)
             tau_sq += tau * tau
             for i, (m, d) in enumerate(pairs):
@@ -231,15 +265,27 @@ class MujocoA1Sim(ContactFlags):
         self._joint_torque[:] = tau
         np.sqrt(tau_sq / cfg.decimation, out=self._torque_rms, casting="unsafe")
         self._contact_forces()
+        self._check_overflow()
+        if cfg.terrain_wrap:
+            period = np.array(self.terrain.period)
+            for d in self.datas:  # positions only: velocities, joints and contacts stay
+                d.qpos[0:2] -= period * np.round(d.qpos[0:2] / period)
         for m, d in pairs:
             mujoco.mj_kinematics(m, d)  # poses at the new state (contacts stay those of the last substep)
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
         self._read_state(slice(None))
 
+    def _check_overflow(self) -> None:
+        """Flag the robots whose MuJoCo warned of a full contact or constraint buffer since the last step."""
+        for i, d in enumerate(self.datas):
+            count = sum(d.warning[warning].number for warning in OVERFLOW_WARNINGS)
+            self._overflow[i] = count > self._warning_count[i]
+            self._warning_count[i] = count
+
     def _contact_forces(self) -> None:
         """Ground-contact force rows of every robot from the last substep's constraint forces."""
-        forces = np.zeros((self.num_envs, NUM_SLOTS, 3))
+        forces = np.zeros((self.num_envs, CONTACT_SLOTS, 3))
         env, geom, frame, mu, pyramid, addr = [], [], [], [], [], []
         rows = self._pyramid_rows
         for i, (m, d) in enumerate(self._pairs):
@@ -351,7 +397,7 @@ class MujocoA1Sim(ContactFlags):
         rot = np.zeros(9)
         for k, i in enumerate(ids):
             m, d = self._pairs[i]
-            d.qpos[0:3] = pos[k]
+            d.qpos[0:3] = self._origins[i] + pos[k]
             d.qpos[3:7] = quat_xyzw[k, [3, 0, 1, 2]]
             d.qpos[7:] = jp[k]
             mujoco.mju_quat2Mat(rot, d.qpos[3:7])
@@ -382,16 +428,21 @@ class MujocoA1Sim(ContactFlags):
         masses = nominal_mass + _rows(mass_kg, ids, 1)[:, 0]
         offsets = _rows(com_offset_m, ids, 3)
         for k, i in enumerate(ids):
-            m, d = self._pairs[i]
+            m = self.models[i]
             m.body_mass[self._trunk] = masses[k]
             m.body_ipos[self._trunk] = nominal_com + offsets[k]
             m.body_inertia[self._trunk] = self._nominal_inertia * masses[k] / nominal_mass
-            qpos, qvel, warmstart = d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy()
-            mujoco.mj_setConst(m, d)  # derived constants (subtree masses, inverse weights); d as scratch
-            d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos, qvel, warmstart
-            mujoco.mj_forward(m, d)
+            self._set_const(i)
             self._total_mass[i] = float(m.body_mass.sum())
         self._read_state(ids)
+
+    def _set_const(self, i: int) -> None:
+        """Recompute robot ``i``'s derived model constants after an inertia edit, keeping its state."""
+        m, d = self._pairs[i]
+        qpos, qvel, warmstart = d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy()
+        mujoco.mj_setConst(m, d)  # subtree masses, inverse weights (as set_const_0 on Newton); d as scratch
+        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos, qvel, warmstart
+        mujoco.mj_forward(m, d)
 
     def set_friction(self, env_mask: torch.Tensor, mu: torch.Tensor) -> None:
         """Sliding friction of the robot colliders [-] (they have priority over the ground), (N,)."""
@@ -421,10 +472,39 @@ class MujocoA1Sim(ContactFlags):
         steps_np = steps.detach().cpu().numpy().astype(np.int64).reshape(-1)[ids]
         self._delay[ids] = np.clip(steps_np, 0, DELAY_SLOTS - 1)
 
-    @property
-    def base_height(self) -> torch.Tensor:
-        """(N,) height of the trunk frame origin above the plane [m]."""
-        return self.base_pos[:, 2]
+    def _set_joint_field(self, name: str, env_mask: torch.Tensor, values: torch.Tensor) -> np.ndarray:
+        """Write the 12 joint DOFs of the ``MjModel`` field ``name`` of the robots in ``env_mask`` from
+        ``values`` (N, 12); returns their indices."""
+        ids = _ids(env_mask)
+        rows = _rows(values, ids, 12)
+        for k, i in enumerate(ids):
+            getattr(self.models[i], name)[6:] = rows[k]  # after the free joint's 6 DOFs
+        return ids
+
+    def set_joint_friction(self, env_mask: torch.Tensor, friction: torch.Tensor) -> None:
+        """Coulomb friction of each joint [N m] (``dof_frictionloss``), (N, 12); as
+        :meth:`A1Sim.set_joint_friction`."""
+        self._set_joint_field("dof_frictionloss", env_mask, friction)
+
+    def set_joint_damping(self, env_mask: torch.Tensor, damping: torch.Tensor) -> None:
+        """Viscous damping of each joint [N m s/rad] (``dof_damping``), (N, 12); as
+        :meth:`A1Sim.set_joint_damping`."""
+        self._set_joint_field("dof_damping", env_mask, damping)
+
+    def set_joint_armature(self, env_mask: torch.Tensor, armature: torch.Tensor) -> None:
+        """Armature of each joint [kg m^2] (``dof_armature``), (N, 12), with the model constants that
+        depend on it recomputed; as :meth:`A1Sim.set_joint_armature`."""
+        for i in self._set_joint_field("dof_armature", env_mask, armature):
+            self._set_const(i)
+
+    def set_pd_gain_scale(
+        self, env_mask: torch.Tensor, kp_scale: torch.Tensor, kd_scale: torch.Tensor
+    ) -> None:
+        """Factors on the PD law's kp and kd of each joint [-], (N, 12) each; as
+        :meth:`A1Sim.set_pd_gain_scale`."""
+        ids = _ids(env_mask)
+        self._kp_scale[ids] = _rows(kp_scale, ids, 12)
+        self._kd_scale[ids] = _rows(kd_scale, ids, 12)
 
     @property
     def external_force_w(self) -> torch.Tensor:
@@ -435,7 +515,3 @@ class MujocoA1Sim(ContactFlags):
     def total_mass(self) -> torch.Tensor:
         """(N,) robot mass including the payload [kg]."""
         return torch.tensor(self._total_mass, dtype=torch.float32)
-
-    def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:
-        """Ground height [m] under ``xy`` (..., 2): 0 (plane)."""
-        return torch.zeros(xy.shape[:-1])

@@ -7,8 +7,7 @@ import math
 import pytest
 import torch
 
-from legged_thermal.mujoco_backend import MujocoA1Sim
-from legged_thermal.sim import A1Sim, SimConfig
+from legged_thermal.sim import A1Sim, MujocoA1Sim, SimConfig
 
 CFG = SimConfig()
 JOINT_TOL = 1e-3  # [rad] (measured on CPU: 5e-7)
@@ -211,20 +210,3 @@ def test_action_delay_delays_targets() -> None:
     assert not torch.equal(sims[0].joint_pos[0], sims[0].joint_pos[1])  # env 0 is not delayed
     sims[0].set_action_delay(envs(0, 1, n=n), torch.tensor([9, -1]))
     assert sims[0]._delay.tolist() == [3, 0]  # clamped to 0..3 like A1Sim
-
-
-def test_both_backends_have_every_member_of_the_sim_interface() -> None:
-    """Every attribute, property and method that ``SimBackend`` names exists on both backends' robots."""
-    from legged_thermal.config import build
-    from legged_thermal.envs.a1_thermal import make_sim
-    from legged_thermal.envs.config import TaskConfig
-    from legged_thermal.envs.tasks import TASKS
-    from legged_thermal.sim.backend import SimBackend
-
-    cfg = build(TaskConfig, TASKS.get("a1_thermal").files(), ["env.num_envs=2"])
-    members = {name for name in [*SimBackend.__annotations__, *vars(SimBackend)] if not name.startswith("_")}
-    assert {"reset_envs", "set_payload", "torque_rms", "foot_contact", "base_height"} <= members
-    for backend in ("newton", "mujoco"):
-        sim = make_sim(backend, cfg, 2, "cpu")
-        missing = [name for name in sorted(members) if not hasattr(sim, name)]
-        assert not missing, f"{backend} lacks {missing}"

@@ -1,0 +1,367 @@
+"""What the robots are asked to do in an evaluation, and how a policy is run through it.
+
+The shared layer of play, the endurance evaluation and the calibration:
+
+- :class:`Scenario`: payload, command, ambient and initial temperature, robots, seed, duration, backend;
+- :func:`policy_path`, :func:`load_policy_for_eval`, :func:`load_checkpoint_for_eval`: a policy and the
+  env of its task set up for a scenario (:func:`make_env`);
+- :func:`rollout`: the control loop, with a callback after each step;
+- :func:`run`: a rollout with overheat protection as on the robot (the first motor to reach the protection
+  temperature stops that robot, a fall stops it too) and the statistics over the time each robot walked
+  (:func:`summarise`);
+- :func:`open_telemetry`: MCAP telemetry of a rollout.
+
+Light to import: torch and the simulator load inside the functions.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+WINDOW_STEPS = 50
+"""Forward velocity is averaged over this many control steps (1 s, a few strides) for the tracking error."""
+POLICY_HELP = (
+    "exported policy.pt (with the policy.json beside it), or a shipped policy's name (a1_baseline, "
+    "a1_thermal); default: a1_thermal when shipped, else a1_baseline"
+)
+
+TERRAINS = ("flat", "rough")
+"""The grounds of a :class:`Scenario`."""
+
+StepCallback = Callable[[int, Any, Any, dict[str, Any]], bool | None]
+"""``on_step(step, obs, dones, extras)`` of :func:`rollout`; True ends the rollout."""
+
+
+def policy_path(arg: str | None) -> Path:
+    """The ``policy.pt`` that a ``--policy`` argument names (see :data:`POLICY_HELP`)."""
+    from legged_thermal.resources import default_policy, shipped_policy
+
+    if arg is None:
+        return default_policy()
+    if "/" not in arg and not arg.endswith(".pt"):
+        return shipped_policy(arg)
+    return Path(arg)
+
+
+def default_backend(device: str) -> str:
+    """The simulator for ``device`` when none is named: plain MuJoCo on the CPU, Newton elsewhere."""
+    return "mujoco" if device.startswith("cpu") else "newton"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What the robots are asked to do, and in which simulator."""
+
+    minutes: float = 30.0
+    """Simulated duration [min]."""
+    payload: float = 3.0
+    """Payload mass on the back [kg]."""
+    payload_com: tuple[float, float, float] = (0.0, 0.0, 0.03)
+    """Shift of the trunk's centre of mass by the payload [m] (3 kg strapped on top of a 4.7 kg trunk)."""
+    command: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    """v_x, v_y [m/s], yaw rate [rad/s]."""
+    ambient: float = 25.0
+    """Ambient temperature [C]."""
+    init_temp: float = 35.0
+    """Initial temperature of every motor and the PC [C]."""
+    t_protect: float | None = None
+    """Protection temperature [C]; None = the policy's T_max."""
+    num_envs: int = 16
+    """Robots evaluated in parallel (different noise seeds)."""
+    warmup_s: float = 3.0
+    """Start-up time excluded from the tracking statistics [s]."""
+    seed: int = 0
+    """Seed of the simulator and sensor noise."""
+    stop_when_all_stopped: bool = True
+    """End early once every robot has stopped."""
+    backend: str = "newton"
+    """Simulator: ``newton`` (Warp, batched) or ``mujoco`` (plain MuJoCo, CPU only)."""
+    terrain: str = "flat"
+    """Ground: ``flat`` (the plane) or ``rough`` (the training heightfield, periodic, with every robot
+    moved back by whole periods when it walks off the tile, so that it stays on it for any duration)."""
+
+    def __post_init__(self) -> None:
+        if self.terrain not in TERRAINS:
+            raise ValueError(f"Scenario.terrain must be one of {', '.join(TERRAINS)}, got {self.terrain!r}")
+
+    @property
+    def vx(self) -> float:
+        """Forward command [m/s]."""
+        return self.command[0]
+
+
+def scenario_overrides(scenario: Scenario) -> list[str]:
+    """Config overrides that turn a training task into the evaluation scenario."""
+    from legged_thermal.envs.randomisation import RANDOMISATION_TERMS
+
+    vx, vy, yaw = scenario.command
+    ground = ['sim.terrain="plane"']
+    if scenario.terrain == "rough":
+        ground = ['sim.terrain="heightfield"', "sim.terrain_wrap=true"]
+    return [
+        f"env.num_envs={scenario.num_envs}",
+        f"seed={scenario.seed}",
+        *ground,
+        f"env.episode_length_s={scenario.minutes * 60.0 + 60.0}",
+        f"env.commands.lin_vel_x=[{vx}, {vx}]",
+        f"env.commands.lin_vel_y=[{vy}, {vy}]",
+        f"env.commands.ang_vel_yaw=[{yaw}, {yaw}]",
+        "env.commands.resample_time_s=0.0",
+        "env.commands.standing_fraction=0.0",
+        "env.commands.small_command_threshold=0.0",
+        f"env.thermal.initial_temperature={scenario.init_temp}",
+        f"env.thermal.ambient={scenario.ambient}",
+        *[f"randomisation.{name}.enabled=false" for name in RANDOMISATION_TERMS.names()],
+    ]
+
+
+def make_env(task: str, scenario: Scenario, device: str, *, extra: list[str] = ()) -> Any:  # type: ignore[assignment]
+    """The env of ``task`` set up for ``scenario`` (``extra``: further config overrides), payload on."""
+    import torch
+
+    from legged_thermal.config import build
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+    from legged_thermal.envs.config import TaskConfig
+    from legged_thermal.envs.tasks import TASKS
+
+    cfg = build(TaskConfig, TASKS.get(task).files(), [*scenario_overrides(scenario), *extra])
+    env = A1ThermalEnv(cfg, device=device, backend=scenario.backend)
+    env.payload_mass[:] = scenario.payload
+    env.com_offset[:] = torch.tensor(scenario.payload_com, device=env.device)
+    env.sim.set_payload(env.all_envs, env.payload_mass, env.com_offset)
+    return env
+
+
+def load_policy_for_eval(
+    policy_path: Path,
+    scenario: Scenario,
+    device: str,
+    *,
+    extra: list[str] = (),  # type: ignore[assignment]
+) -> tuple[Any, Callable, dict[str, Any]]:
+    """(env, policy, spec) for an exported ``policy.pt``: the env of the policy's task in ``scenario``.
+
+    The policy's ``policy.json`` must match the env's observation layout, or this raises.
+    """
+    from legged_thermal.learning.export import load_exported_policy, read_policy_spec
+
+    task = read_policy_spec(policy_path)[1].get("task", "a1_thermal")
+    env = make_env(task, scenario, device, extra=extra)
+    module, spec = load_exported_policy(policy_path, env.policy_spec())
+    module = module.to(env.device)
+    return env, module, spec
+
+
+def load_checkpoint_for_eval(
+    checkpoint: Path, task: str, scenario: Scenario, device: str
+) -> tuple[Any, Callable, dict[str, Any]]:
+    """(env, policy, spec) for a training checkpoint of ``task``."""
+    from legged_thermal.learning.runner import load_inference_policy
+
+    env = make_env(task, scenario, device)
+    policy = load_inference_policy(env, env.cfg.train, checkpoint, device=str(env.device))
+    return env, policy, env.policy_spec()
+
+
+@contextlib.contextmanager
+def open_telemetry(
+    path: str | Path | None,
+    env: Any,
+    env_ids: list[int] = (0,),  # type: ignore[assignment]
+    *,
+    live: Any = None,
+) -> Iterator[Any]:
+    """A :class:`RobotTelemetry` with the robot's 3D scene writing ``path`` for ``env_ids`` (closed on
+    exit), or None; ``live`` (a :class:`~legged_thermal.telemetry.live.LiveServer`) serves it too."""
+    if path is None:
+        yield None
+        return
+    from legged_thermal.provenance import run_info
+    from legged_thermal.telemetry import McapWriter, RobotTelemetry
+    from legged_thermal.telemetry.live import TelemetryTee
+    from legged_thermal.telemetry.scene import env_scene
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    metadata = {"run_info": json.dumps(run_info(str(env.device), env.cfg.seed))}
+    with McapWriter(path, metadata=metadata) as writer:
+        sink = writer if live is None else TelemetryTee(writer, live)
+        joints, links = list(env.sim.joint_names), list(env.sim.body_names)
+        yield RobotTelemetry(sink, joints, links, list(env_ids), scene=env_scene(env))
+
+
+def rollout(env: Any, policy: Callable, steps: int, on_step: StepCallback) -> None:
+    """Step ``policy`` (without autograd) in ``env`` for up to ``steps`` control steps.
+
+    ``on_step(step, obs, dones, extras)`` is called after each with the env's outputs of control step
+    ``step`` (0-based); the env holds the state after that step. It ends the rollout by returning True.
+    """
+    import torch
+
+    obs = env.get_observations()
+    for step in range(steps):
+        with torch.inference_mode():
+            actions = policy(obs["policy"])
+        obs, _, dones, extras = env.step(actions)
+        if on_step(step, obs, dones, extras):
+            return
+
+
+class Tally:
+    """Per-env state of a :func:`run`: which robots stopped and why, and float64 sums over the steps each
+    robot was walking, after warm-up."""
+
+    def __init__(self, env: Any, scenario: Scenario, t_protect: float) -> None:
+        import torch
+
+        n, dev = env.num_envs, env.device
+
+        def zeros(*shape: int) -> Any:
+            return torch.zeros(n, *shape, device=dev, dtype=torch.float64)
+
+        self.env, self.scenario, self.t_protect = env, scenario, t_protect
+        self.num_steps = round(scenario.minutes * 60.0 / env.dt)
+        self.warmup_steps = round(scenario.warmup_s / env.dt)
+        self.stopped = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.tripped = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.fell = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.stop_step = torch.full((n,), self.num_steps, dtype=torch.long, device=dev)
+        """Control steps each robot walked (``num_steps`` if it never stopped)."""
+        self.max_temperature = env.thermal.motor_temperature.clone()
+        """Hottest temperature of each motor while walking [C]."""
+        self.steps, self.vx, self.height, self.pitch = zeros(), zeros(), zeros(), zeros()
+        self.vx_abs_err, self.vx_abs_err_instant = zeros(), zeros()
+        self.tau_sq = zeros(12)
+        self.vx_window = zeros(WINDOW_STEPS)
+        """Forward velocity of the last WINDOW_STEPS steps, a ring buffer [m/s]."""
+
+    def update(self, step: int, dones: Any, time_outs: Any) -> Any:
+        """Stop the robots that fell or tripped protection at control step ``step``; add the walkers.
+
+        Returns:
+            The robots that were walking before this step (num_envs,) [bool].
+        """
+        import torch
+
+        env = self.env
+        temperature = env.thermal.motor_temperature
+        walking = ~self.stopped
+        newly_fell = walking & dones & ~time_outs
+        over = walking & ~newly_fell & (temperature >= self.t_protect).any(dim=1)
+        self.fell |= newly_fell
+        self.tripped |= over
+        now_stopped = newly_fell | over
+        self.stop_step = torch.where(now_stopped, torch.full_like(self.stop_step, step + 1), self.stop_step)
+        self.stopped |= now_stopped
+        active = walking & ~newly_fell
+        self.max_temperature = torch.where(
+            active.unsqueeze(1), torch.maximum(self.max_temperature, temperature), self.max_temperature
+        )
+        self.vx_window[:, step % WINDOW_STEPS] = env.sim.base_lin_vel_b[:, 0]
+        if step >= max(self.warmup_steps, WINDOW_STEPS):
+            self._accumulate(active & ~over)
+        return walking
+
+    def _accumulate(self, mask: Any) -> None:
+        import torch
+
+        sim = self.env.sim
+        m = mask.double()
+        vx = sim.base_lin_vel_b[:, 0].double()
+        g = sim.projected_gravity_b.double()
+        vx_cmd = self.scenario.vx
+        self.steps += m
+        self.vx += m * vx
+        self.vx_abs_err += m * torch.abs(vx_cmd - self.vx_window.mean(dim=1))
+        self.vx_abs_err_instant += m * torch.abs(vx_cmd - vx)
+        self.tau_sq += m.unsqueeze(1) * sim.torque_rms.double() ** 2
+        self.height += m * sim.base_height.double()
+        self.pitch += m * torch.atan2(g[:, 0], -g[:, 2])
+
+
+def run(
+    env: Any,
+    policy: Callable,
+    scenario: Scenario,
+    *,
+    t_protect: float,
+    telemetry: Any = None,
+    log_every: int = 1,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run ``policy`` in ``env`` for the scenario, protection at ``t_protect`` [C]; see :func:`summarise`.
+
+    ``telemetry`` (from :func:`open_telemetry`) logs every ``log_every``-th step; ``progress`` prints a
+    line per simulated minute.
+    """
+    tally = Tally(env, scenario, t_protect)
+    start, next_report = time.perf_counter(), 60.0
+
+    def on_step(step: int, obs: Any, dones: Any, extras: dict[str, Any]) -> bool:
+        nonlocal next_report
+        walking = tally.update(step, dones, extras["time_outs"])
+        sim_s = (step + 1) * env.dt
+        if telemetry is not None and step % log_every == 0:
+            telemetry.log_step(sim_s, env.snapshot())
+        if progress and sim_s >= next_report:
+            next_report += 60.0
+            print(
+                f"  {sim_s / 60:5.1f} min  walking {int(walking.sum())}/{env.num_envs}  "
+                f"max T {float(env.thermal.motor_temperature.max()):5.1f} C  "
+                f"wall {time.perf_counter() - start:6.1f} s",
+                flush=True,
+            )
+        return scenario.stop_when_all_stopped and step % 50 == 0 and bool(tally.stopped.all())
+
+    rollout(env, policy, tally.num_steps, on_step)
+    return summarise(tally)
+
+
+def summarise(tally: Tally) -> dict[str, Any]:
+    """The result: times to protection, temperatures, tracking, torques and posture while walking.
+
+    Keys: ``minutes_to_protection`` (median over envs, a robot that never tripped counting as longer than
+    the run; null when the median robot did not trip), ``minutes_to_protection_per_env`` (null where it
+    did not trip), ``tripped``, ``falls``, ``hottest_motor``, ``max_temperature_C`` per motor,
+    ``vx_mean``, ``vx_error_mean`` [m/s] (mean |v_x^cmd - v_x| of the 1 s moving average of v_x, so the
+    velocity swing within a stride is not counted as error), ``vx_error_instant_mean`` (the same of the
+    raw v_x), ``torque_rms_Nm`` per joint,
+    ``base_height_mean_m``, ``pitch_mean_rad`` (positive = nose down).
+    """
+    import torch
+
+    env, scenario, tripped = tally.env, tally.scenario, tally.tripped
+    names = list(env.sim.joint_names)
+    minutes = (tally.stop_step.double() * env.dt / 60.0).cpu()
+    per_env = [float(m) if bool(t) else None for m, t in zip(minutes, tripped.cpu(), strict=True)]
+    ranked = sorted(float(m) if bool(t) else math.inf for m, t in zip(minutes, tripped.cpu(), strict=True))
+    median = ranked[(len(ranked) - 1) // 2]
+    steps = tally.steps.sum().clamp(min=1.0)
+    motor_max = tally.max_temperature.max(dim=0).values.cpu()
+    hottest = names[int(torch.argmax(tally.max_temperature.mean(dim=0)))]
+    tau_rms = torch.sqrt(tally.tau_sq.sum(dim=0) / steps).cpu()
+    return {
+        "minutes_to_protection": None if math.isinf(median) else round(median, 3),
+        "minutes_to_protection_per_env": [None if m is None else round(m, 3) for m in per_env],
+        "tripped": int(tripped.sum()),
+        "falls": int(tally.fell.sum()),
+        "num_envs": env.num_envs,
+        "minutes": scenario.minutes,
+        "t_protect_C": tally.t_protect,
+        "hottest_motor": hottest,
+        "max_temperature_C": {n: round(float(t), 2) for n, t in zip(names, motor_max, strict=True)},
+        "vx_command": scenario.vx,
+        "vx_mean": round(float(tally.vx.sum() / steps), 4),
+        "vx_error_mean": round(float(tally.vx_abs_err.sum() / steps), 4),
+        "vx_error_instant_mean": round(float(tally.vx_abs_err_instant.sum() / steps), 4),
+        "torque_rms_Nm": {n: round(float(t), 3) for n, t in zip(names, tau_rms, strict=True)},
+        "base_height_mean_m": round(float(tally.height.sum() / steps), 4),
+        "pitch_mean_rad": round(float(tally.pitch.sum() / steps), 4),
+        "walking_minutes_mean": round(float(tally.steps.mean()) * env.dt / 60.0, 3),
+    }
