@@ -11,17 +11,24 @@ Arguments are parsed before anything heavy is imported. The work is done by
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
+from legged_thermal.cli import (
+    ArgumentParser,
+    finite_float,
+    non_negative_float,
+    positive_float,
+    positive_int,
+    run_main,
+)
 from legged_thermal.envs.tasks import TASKS
 from legged_thermal.eval.scenario import POLICY_HELP, TERRAINS
 from legged_thermal.sim import BACKENDS
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--policy", help=POLICY_HELP)
     source.add_argument("--checkpoint", help="training checkpoint model_*.pt (needs --task)")
@@ -32,13 +39,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="newton (batched, Warp) or mujoco (plain MuJoCo, CPU: sim-to-sim); default mujoco on the "
         "CPU, newton otherwise",
     )
-    parser.add_argument("--num-envs", type=int, default=1, help="envs to simulate (default 1)")
+    parser.add_argument("--num-envs", type=positive_int, default=1, help="envs to simulate (default 1)")
     parser.add_argument("--device", help="cuda or cpu (default: cuda when present)")
-    parser.add_argument("--seconds", type=float, default=60.0, help="simulated time [s] (default 60)")
+    parser.add_argument(
+        "--seconds", type=positive_float, default=60.0, help="simulated time [s] (default 60)"
+    )
     parser.add_argument("--command", default="1.0,0.0,0.0", help="vx,vy,yaw_rate [m/s, m/s, rad/s]")
-    parser.add_argument("--payload", type=float, default=3.0, help="payload on the back [kg] (default 3)")
-    parser.add_argument("--ambient", type=float, default=25.0, help="ambient temperature [C] (default 25)")
-    parser.add_argument("--init-temp", type=float, default=35.0, help="initial motor temperature [C]")
+    parser.add_argument(
+        "--payload", type=non_negative_float, default=3.0, help="payload on the back [kg] (default 3)"
+    )
+    parser.add_argument(
+        "--ambient", type=finite_float, default=25.0, help="ambient temperature [C] (default 25)"
+    )
+    parser.add_argument("--init-temp", type=finite_float, default=35.0, help="initial motor temperature [C]")
     parser.add_argument("--mcap", help="MCAP output file (default logs/play/<policy>_<time>.mcap)")
     parser.add_argument("--seed", type=int, default=0, help="random seed")
     parser.add_argument(
@@ -68,7 +81,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         parser.error(TASKS.unknown_message(args.task))
     try:
         args.command = tuple(float(v) for v in args.command.split(","))
-        if len(args.command) != 3:
+        if len(args.command) != 3 or not all(map(math.isfinite, args.command)):
             raise ValueError
     except ValueError:
         parser.error(f"--command {args.command!r}: expected three numbers vx,vy,yaw_rate")
@@ -86,4 +99,4 @@ if __name__ == "__main__":
     arguments = parse_args()
     from legged_thermal.play import main
 
-    sys.exit(main(arguments))
+    sys.exit(run_main(lambda: main(arguments)))

@@ -9,17 +9,20 @@ from __future__ import annotations
 import argparse
 import sys
 
+from legged_thermal.cli import ArgumentParser, positive_int, run_main
 from legged_thermal.envs.tasks import TASKS, preset_names
 from legged_thermal.sim import BACKENDS
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", required=True, help=f"registered task: {', '.join(TASKS.names())}")
-    parser.add_argument("--num-envs", type=int, help="parallel envs (default: the task's, 64 on cpu)")
-    parser.add_argument("--max-iterations", type=int, help="PPO iterations of this run (total, on resume)")
+    parser.add_argument(
+        "--num-envs", type=positive_int, help="parallel envs (default: the task's, 64 on cpu)"
+    )
+    parser.add_argument(
+        "--max-iterations", type=positive_int, help="PPO iterations of this run (total, on resume)"
+    )
     parser.add_argument("--device", help="cuda, cuda:N or cpu (default: cuda when present, else cpu)")
     parser.add_argument(
         "--backend",
@@ -66,6 +69,6 @@ if __name__ == "__main__":
     from legged_thermal.train import main
 
     try:
-        sys.exit(main(arguments))
+        sys.exit(run_main(lambda: main(arguments)))
     except KeyboardInterrupt:
         sys.exit(130)

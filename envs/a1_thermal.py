@@ -7,6 +7,12 @@ terminations and reward terms -> resets of the envs that are done -> observation
 The resets are masked: every step runs them with the (N,) bool mask of the done envs, which may select
 none, so that the step never waits for the GPU to say how many envs are done (no host sync).
 
+A world whose physics state became non-finite (a solver blow-up) comes back from the simulator in the
+nominal pose, flagged in ``sim.nonfinite`` (:mod:`legged_thermal.sim.nonfinite`); its episode ends as a
+time-out, so that PPO bootstraps it with the critic's value of its last finite observation and the
+blow-up enters no return, advantage or loss; its reward of that step is 0, and it restarts with the
+done envs. ``extras["nonfinite"]`` has the mask, the ``sim/nonfinite_resets`` log their count.
+
 Observation groups:
 
 - ``policy`` (N, 6 * 57): the last 6 proprioceptive frames o_t, newest first (paper eq. 5);
@@ -141,6 +147,7 @@ class A1ThermalEnv(VecEnv):
         self.actions.copy_(torch.clamp(actions, -env_cfg.action_clip, env_cfg.action_clip))
         self.joint_targets = self.default_joint_pos + env_cfg.action_scale * self.actions
         self.sim.step(self.joint_targets)
+        nonfinite = self.sim.nonfinite.clone()  # the simulator's buffer, overwritten by the next step
         temperature, dTdt = self.thermal.step(self.sim.torque_rms, torch.abs(self.sim.joint_vel))
         self._update_reported_temperature(temperature)
         self.episode_length_buf += 1
@@ -149,16 +156,17 @@ class A1ThermalEnv(VecEnv):
         self.randomisation.step(self)
         self._resample_commands(self._command_due())
 
-        terminated = self._terminated()
-        time_outs = self.episode_length_buf >= self.max_episode_length
+        terminated = self._terminated() & ~nonfinite
+        time_outs = (self.episode_length_buf >= self.max_episode_length) | nonfinite
         data = self._step_data(temperature, dTdt, terminated)
-        rewards = self.reward_manager.compute(data)
+        rewards = torch.where(nonfinite, 0.0, self.reward_manager.compute(data))
         self.last_joint_vel.copy_(self.sim.joint_vel)
 
         frame = self._frame()
         critic_pre_reset = self._critic(frame)
         dones = terminated | time_outs
         log = self._step_log(data)
+        log["sim/nonfinite_resets"] = nonfinite.sum().float()
         log.update(self.reset_envs(dones))
         frame = torch.where(dones.unsqueeze(1), self._frame(), frame)
         newest = frame.unsqueeze(1)
@@ -167,7 +175,12 @@ class A1ThermalEnv(VecEnv):
             dones.view(-1, 1, 1), newest, torch.cat([newest, self.history[:, :-1]], dim=1)
         )
         self.critic_obs = self._critic(frame)
-        self.extras = {"time_outs": time_outs, "log": log, "critic_pre_reset": critic_pre_reset}
+        self.extras = {
+            "time_outs": time_outs,
+            "nonfinite": nonfinite,
+            "log": log,
+            "critic_pre_reset": critic_pre_reset,
+        }
         return self.get_observations(), rewards, dones, self.extras
 
     # ------------------------------------------------------------------------------------------ resets

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from legged_thermal.config import check_fields
 from legged_thermal.envs.randomisation import RANDOMISATION_TERMS, RandomisationParams
 from legged_thermal.learning.config import TrainConfig
 from legged_thermal.rewards import REWARD_TERMS, RewardParams
@@ -31,6 +32,14 @@ class CommandConfig:
     """Fraction of sampled commands set to zero (standing still) [-]."""
     small_command_threshold: float = 0.1
     """Planar commands with a norm below this are set to zero [m/s]."""
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            non_negative=("resample_time_s", "small_command_threshold"),
+            fraction=("standing_fraction",),
+            ordered=("lin_vel_x", "lin_vel_y", "ang_vel_yaw"),
+        )
 
 
 @dataclass(frozen=True)
@@ -69,6 +78,14 @@ class ObservationConfig:
     temperature_lag_s: float = 1.0
     """Time constant of the first-order lag of the reported temperature [s]; 0 = no lag."""
 
+    def __post_init__(self) -> None:
+        noise = ("ang_vel_noise", "gravity_noise", "joint_pos_noise", "joint_vel_noise")
+        check_fields(
+            self,
+            positive=("history_length",),
+            non_negative=(*noise, "temperature_quantum", "temperature_lag_s"),
+        )
+
 
 @dataclass(frozen=True)
 class TerminationConfig:
@@ -99,6 +116,9 @@ class ThermalEnvConfig:
     ambient: float = 25.0
     """Ambient temperature when ``ambient_temperature`` is disabled [C]."""
 
+    def __post_init__(self) -> None:
+        check_fields(self, non_negative=("joule_coeff",))
+
 
 @dataclass(frozen=True)
 class EnvConfig:
@@ -122,6 +142,13 @@ class EnvConfig:
     observations: ObservationConfig = field(default_factory=ObservationConfig)
     terminations: TerminationConfig = field(default_factory=TerminationConfig)
     thermal: ThermalEnvConfig = field(default_factory=ThermalEnvConfig)
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=("num_envs", "episode_length_s", "action_scale", "action_clip"),
+            non_negative=("randomisation_ramp_steps",),
+        )
 
 
 def _default_rewards() -> dict[str, RewardParams]:

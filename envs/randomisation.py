@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 
 import torch
 
+from legged_thermal.config import check_fields
 from legged_thermal.masks import assign_rows, masked_mean
 from legged_thermal.registry import Registry
 
@@ -47,6 +48,9 @@ class RandomisationParams:
     """The unrandomised value. With a curriculum (``env.randomisation_ramp_steps``) the range of a reset or
     interval term grows from this value to ``range``; None (and startup mode, which samples only once)
     keeps the full range from the start."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("interval_s",), ordered=("range",))
 
 
 class RandomisationTerm:

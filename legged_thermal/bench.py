@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from legged_thermal.cli import ArgumentParser, finite_float, non_negative_int, positive_int, run_main
 from legged_thermal.device import default_device
 
 
@@ -103,7 +104,7 @@ def bench_physics(args: argparse.Namespace) -> dict[str, Any]:
         "realtime_factor": args.steps * args.num_envs * cfg.control_dt / elapsed,
         "elapsed_s": elapsed,
         "setup_s": setup_s,
-        "base_height_mean": float(sim.base_pos[:, 2].mean() - sim.env_origins[:, 2].mean()),
+        "base_height_mean": float(sim.base_height.mean()),
         "upright_fraction": float((sim.projected_gravity_b[:, 2] < -0.7).float().mean()),
         "terrain": cfg.terrain,
         "cuda_graph": sim._graph is not None,
@@ -112,8 +113,8 @@ def bench_physics(args: argparse.Namespace) -> dict[str, Any]:
             "decimation": cfg.decimation,
             "solver_iterations": cfg.solver_iterations,
             "ls_iterations": cfg.ls_iterations,
-            "nconmax": cfg.nconmax,
-            "njmax": cfg.njmax,
+            "nconmax": cfg.contact_capacity[0],
+            "njmax": cfg.contact_capacity[1],
         },
         "gpu_memory_used_gb": _gpu_memory_used_gb(args.device),
     }
@@ -278,22 +279,26 @@ MODES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m legged_thermal.bench", description=__doc__.splitlines()[0]
-    )
+    parser = ArgumentParser(prog="python -m legged_thermal.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--mode", choices=sorted(MODES), default="physics", help="what to measure")
     parser.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda when present, else cpu)")
-    parser.add_argument("--num-envs", type=int, default=4096)
-    parser.add_argument("--steps", type=int, default=500, help="timed control steps")
-    parser.add_argument("--warmup", type=int, default=20, help="untimed control steps after setup")
+    parser.add_argument("--num-envs", type=positive_int, default=4096)
+    parser.add_argument("--steps", type=positive_int, default=500, help="timed control steps")
+    parser.add_argument(
+        "--warmup", type=non_negative_int, default=20, help="untimed control steps after setup"
+    )
     parser.add_argument("--task", default="a1_thermal", help="task whose config is used (every mode)")
     parser.add_argument("--terrain", choices=("plane", "heightfield"), help="override the task's terrain")
-    parser.add_argument("--iterations", type=int, default=10, help="train mode: timed PPO iterations")
-    parser.add_argument("--warmup-iterations", type=int, default=2, help="train mode: untimed iterations")
+    parser.add_argument(
+        "--iterations", type=positive_int, default=10, help="train mode: timed PPO iterations"
+    )
+    parser.add_argument(
+        "--warmup-iterations", type=non_negative_int, default=2, help="train mode: untimed iterations"
+    )
     parser.add_argument("--profile", action="store_true", help="env mode: time the parts of a step")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     parser.add_argument("--out", help="also write the JSON result to this file")
-    parser.add_argument("--noise", type=float, default=0.2, help="physics mode: target noise [rad]")
+    parser.add_argument("--noise", type=finite_float, default=0.2, help="physics mode: target noise [rad]")
     parser.add_argument("--no-graph", action="store_true", help="disable CUDA graph capture")
     parser.add_argument("--seed", type=int, default=0)
     return parser
@@ -312,4 +317,4 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_main(main))

@@ -27,13 +27,56 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar, get_args, get_origin
 
+from legged_thermal.errors import InputError
 from legged_thermal.registry import Registry, closest
 
 C = TypeVar("C")
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A config key or value that does not fit the schema."""
+
+
+class FieldValueError(InputError):
+    """A dataclass field whose value is of the right type but out of its range (see :func:`check_fields`)."""
+
+    def __init__(self, owner: str, name: str, value: Any, expected: str) -> None:
+        super().__init__(f"{owner}.{name} = {value!r}: expected {expected}")
+        self.name, self.value, self.expected = name, value, expected
+
+
+def check_fields(
+    obj: Any,
+    *,
+    positive: Sequence[str] = (),
+    non_negative: Sequence[str] = (),
+    fraction: Sequence[str] = (),
+    ordered: Sequence[str] = (),
+) -> None:
+    """Check the ranges of a dataclass's fields, for its ``__post_init__``; NaN fails every check.
+
+    Args:
+        obj: The dataclass instance.
+        positive: Fields that must be > 0 (for integers: >= 1).
+        non_negative: Fields that must be >= 0.
+        fraction: Fields that must lie in [0, 1].
+        ordered: ``(min, max)`` fields with min <= max.
+
+    Raises:
+        FieldValueError: The first field out of range; :func:`from_dict` turns it into a
+            :class:`ConfigError` naming the key path (``env.num_envs: expected > 0, got -5``).
+    """
+    checks = [
+        (positive, lambda v: v > 0, "> 0"),
+        (non_negative, lambda v: v >= 0, ">= 0"),
+        (fraction, lambda v: 0 <= v <= 1, "a value in [0, 1]"),
+        (ordered, lambda v: v[0] <= v[1], "[min, max] with min <= max"),
+    ]
+    for names, holds, expected in checks:
+        for name in names:
+            value = getattr(obj, name)
+            if value is not None and not holds(value):
+                raise FieldValueError(type(obj).__name__, name, value, expected)
 
 
 def to_dict(obj: Any) -> Any:
@@ -110,6 +153,9 @@ def from_dict(cls: type[C], data: Mapping[str, Any], *, path: str = "") -> C:
             kwargs[key] = _convert(hints[key], value, key_path)
     try:
         return cls(**kwargs)
+    except FieldValueError as error:
+        key_path = f"{path}.{error.name}" if path else error.name
+        raise ConfigError(f"{key_path}: expected {error.expected}, got {error.value!r}") from None
     except ValueError as error:  # the dataclass's own check of values that fit their types
         raise ConfigError(f"{path or '<root>'}: {error}") from None
 

@@ -6,10 +6,12 @@ import difflib
 from collections.abc import Callable, Iterator
 from typing import Generic, TypeVar
 
+from legged_thermal.errors import InputError
+
 T = TypeVar("T")
 
 
-class RegistryError(KeyError):
+class RegistryError(InputError, KeyError):
     """An unknown or duplicate name in a :class:`Registry`."""
 
     def __str__(self) -> str:  # KeyError would print the message with quotes around it

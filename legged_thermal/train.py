@@ -8,11 +8,13 @@ import functools
 import json
 from pathlib import Path
 
+from legged_thermal.cli import warn
 from legged_thermal.config import build, to_toml
 from legged_thermal.config import replace as replace_config
 from legged_thermal.device import default_device, rank, world_size
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import PRESET_DIR, TASKS
+from legged_thermal.errors import InputError
 from legged_thermal.interrupts import interrupt_on_sigterm
 
 CPU_NUM_ENVS = 64
@@ -47,7 +49,7 @@ def run_dir_for(args: argparse.Namespace) -> Path:
     if args.resume:
         runs = sorted(p for p in task_dir.glob("*") if p.is_dir()) if task_dir.is_dir() else []
         if not runs:
-            raise SystemExit(f"--resume: no runs of task '{args.task}' under {task_dir}")
+            raise InputError(f"--resume: no runs of task '{args.task}' under {task_dir}")
         return max(runs, key=lambda p: p.stat().st_mtime)
     return task_dir / datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
 
@@ -87,24 +89,24 @@ def main(args: argparse.Namespace) -> int:
     """Train (or ``--dry-run``) the task of ``args``; returns the exit code.
 
     SIGTERM (a cluster's preemption, ``kill``) is handled like Ctrl-C: the last completed iteration is
-    saved as a checkpoint and the MCAP log is finished before the process exits with code 130.
+    saved as a checkpoint and the MCAP log is finished before the process exits with code 130. A hard kill
+    (SIGKILL, out of memory) loses at most the iterations since the last checkpoint: checkpoints are written
+    atomically, and ``--resume`` takes the newest one that loads.
+
+    Raises:
+        InputError: A bad config value, a missing run or a corrupt checkpoint (train.py answers it with one
+            line and exit status 2).
     """
     interrupt_on_sigterm()
-    from legged_thermal.config import ConfigError
-
     device = args.device or ("cpu" if args.backend == "mujoco" else default_device())
-    try:
-        cfg = resolve_config(args, device)
-    except (ConfigError, FileNotFoundError) as e:
-        print(f"train.py: error: {e}")
-        return 2
+    cfg = resolve_config(args, device)
     if args.dry_run:
         print(to_toml(cfg))
         print_terms(cfg)
         return 0
 
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
-    from legged_thermal.learning.checkpoint import latest_checkpoint, load_checkpoint
+    from legged_thermal.learning.checkpoint import latest_complete_checkpoint, load_checkpoint
     from legged_thermal.learning.runner import train
     from legged_thermal.provenance import run_info
     from legged_thermal.telemetry import McapWriter
@@ -120,7 +122,7 @@ def main(args: argparse.Namespace) -> int:
     run_dir = run_dir_for(args)
     resume_from = Path(args.checkpoint) if args.checkpoint else None
     if args.resume and resume_from is None:
-        resume_from = latest_checkpoint(run_dir)
+        resume_from = latest_complete_checkpoint(run_dir, on_skip=warn)
         if resume_from is None:
             print(f"train.py: error: --resume: no checkpoint model_*.pt in {run_dir}")
             return 2

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -118,6 +120,13 @@ def test_step_shapes_history_and_no_nan(env) -> None:
         assert torch.equal(extras["critic_pre_reset"][kept], obs["critic"][kept])
         previous = obs["policy"]
     assert "thermal/max_temperature_C" in extras["log"] and "time_outs" in extras
+    assert float(extras["log"]["sim/contact_overflow"]) == 0.0  # the capacities fit the task's terrain
+
+
+def test_the_training_tasks_walk_on_the_heightfield() -> None:
+    for task in ("a1_thermal", "a1_baseline", "a1_thermal_adaptive"):
+        sim = task_config(task).sim
+        assert (sim.terrain, sim.height_noise, sim.max_slope) == ("heightfield", 0.02, 0.02), task
 
 
 def test_partial_reset_leaves_other_envs(env) -> None:
@@ -202,7 +211,7 @@ def test_air_time_is_reported_at_touchdown(env) -> None:
 
 
 def test_randomisation_reaches_the_simulator(env) -> None:
-    """Payload, external force and delay samples are the values in the simulator afterwards."""
+    """Payload, external force, delay and joint samples are the values in the simulator afterwards."""
     ids = env.all_envs
     nominal_mass = env.sim.total_mass - env.payload_mass
     env.randomisation.apply("startup", env, ids)
@@ -211,6 +220,10 @@ def test_randomisation_reaches_the_simulator(env) -> None:
     assert torch.allclose(env.sim.total_mass, nominal_mass + samples["payload_mass"], atol=1e-4)
     assert torch.allclose(env.sim.external_force_w, samples["external_force"])
     assert torch.equal(env.sim._delay_t.long().cpu(), samples["system_delay"].long())
+    assert torch.equal(env.sim._joint_params.kp_scale, samples["pd_gain_scale"][:, 0])
+    env.step(torch.zeros(NUM_ENVS, 12))  # the solver takes the joint edits at the next step
+    friction = torch.as_tensor(env.sim.solver.mjw_model.dof_frictionloss.numpy()[:, 6:])
+    assert torch.equal(friction, samples["joint_friction"])
 
 
 def test_interval_terms_sample_at_startup_and_on_their_period() -> None:
@@ -317,9 +330,12 @@ def test_step_without_and_with_every_env_done() -> None:
 
 
 @pytest.mark.parametrize("backend", ["newton", "mujoco"])
-def test_step_makes_no_host_sync(backend: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """No tensor-to-host read (``nonzero``, ``item``, ``bool(t)`` ...) in a step, resets included: on a
-    GPU each would wait for the device. The Newton backend also copies no Warp array to the host."""
+def test_step_makes_no_host_sync(
+    backend: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path, poison_world
+) -> None:
+    """No tensor-to-host read (``nonzero``, ``item``, ``bool(t)`` ...) in a step, resets included, nor in
+    putting back a world whose state became non-finite: on a GPU each would wait for the device. The Newton
+    backend also copies no Warp array to the host."""
     import warp as wp
 
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
@@ -328,6 +344,8 @@ def test_step_makes_no_host_sync(backend: str, monkeypatch: pytest.MonkeyPatch) 
     env = A1ThermalEnv(cfg, device="cpu", backend=backend)
     env.episode_length_buf[:2] = env.max_episode_length - 2  # envs 0 and 1 time out in the second step
     env.step(torch.zeros(NUM_ENVS, 12))  # first-call work (lazy buffers) outside the check
+    poison_world(env.sim, 2)  # env 2 blows up in the second step
+    monkeypatch.chdir(tmp_path)  # plain MuJoCo writes its warning to MUJOCO_LOG.TXT there
 
     def host_sync(*args, **kwargs):
         raise AssertionError("host sync in env.step")
@@ -350,7 +368,9 @@ def test_step_makes_no_host_sync(backend: str, monkeypatch: pytest.MonkeyPatch) 
     for name in ("__getitem__", "__setitem__"):
         monkeypatch.setattr(torch.Tensor, name, without_mask_indexing(getattr(torch.Tensor, name)))
     monkeypatch.setattr(torch, "nonzero", host_sync)
-    _, _, dones, _ = env.step(torch.zeros(NUM_ENVS, 12))
+    obs, _, dones, extras = env.step(torch.zeros(NUM_ENVS, 12))
     monkeypatch.undo()
-    assert dones.tolist() == [True, True, False, False]
-    assert env.episode_length_buf.tolist() == [0, 0, 2, 2]
+    assert dones.tolist() == [True, True, True, False]
+    assert extras["nonfinite"].tolist() == [False, False, True, False]
+    assert env.episode_length_buf.tolist() == [0, 0, 0, 2]
+    assert obs["policy"].isfinite().all() and obs["critic"].isfinite().all()

@@ -31,10 +31,10 @@ SHAPES = {
     "foot_vel_w": (N, 4, 3), "body_pos_w": (N, 13, 3), "body_quat_w": (N, 13, 4),
     "foot_contact_force": (N, 4, 3), "trunk_contact_force": (N, 3), "thigh_contact_force": (N, 4, 3),
     "base_height": (N,), "foot_contact": (N, 4), "trunk_contact": (N,), "thigh_contact": (N, 4),
-    "total_mass": (N,), "external_force_w": (N, 3), "contact_overflow": (N,),
+    "total_mass": (N,), "external_force_w": (N, 3), "contact_overflow": (N,), "nonfinite": (N,),
 }  # fmt: skip
 """The documented shape of every tensor member of ``SimBackend``, for N robots."""
-BOOL_MEMBERS = {"foot_contact", "trunk_contact", "thigh_contact"}
+BOOL_MEMBERS = {"foot_contact", "trunk_contact", "thigh_contact", "nonfinite"}
 INT_MEMBERS = {"contact_overflow"}
 
 

@@ -9,10 +9,11 @@ T_max and the eq. 8 reference are :class:`~legged_thermal.thermal.cbf.CBFConfig`
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 from typing import Any
+
+from legged_thermal.cli import ArgumentParser, run_main
 
 CALF_TORQUES = (6.0, 8.0, 10.0, 12.0)
 """Constant calf RMS torques of the heating scenarios [N m]; thigh 0.6x, hip 0.3x."""
@@ -107,9 +108,7 @@ def _print_report(report: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(
-        prog="python -m legged_thermal.thermal", description=__doc__.splitlines()[0]
-    )
+    parser = ArgumentParser(prog="python -m legged_thermal.thermal", description=__doc__.splitlines()[0])
     parser.add_argument("--params", default=None, help="thermal TOML file (default: the packaged A1 file)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON on the last line")
     args = parser.parse_args(argv)
@@ -120,4 +119,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_main(main))

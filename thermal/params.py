@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from legged_thermal.errors import InputError
 from legged_thermal.registry import closest
 from legged_thermal.resources import resource_path
 
@@ -26,7 +27,7 @@ PACKAGED_PARAMS = ("robots", "a1", "thermal.toml")
 """Location of the A1 parameter file inside the ``legged_thermal.resources`` package."""
 
 
-class ThermalParamsError(ValueError):
+class ThermalParamsError(InputError):
     """An invalid thermal network: a bad value, node or edge, named in the message."""
 
 

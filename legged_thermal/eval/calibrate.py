@@ -24,6 +24,14 @@ from typing import Any
 import numpy as np
 import torch
 
+from legged_thermal.cli import (
+    ArgumentParser,
+    finite_float,
+    non_negative_float,
+    positive_float,
+    positive_int,
+    run_main,
+)
 from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path, rollout
 
 DEFAULT_GRID = tuple(float(k) for k in np.geomspace(0.1, 4.0, 48))
@@ -122,20 +130,24 @@ def write_calibration(toml_path: Path, joule_coeff: float, procedure: str) -> No
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
         "--policy",
         default="a1_baseline",
         help="exported baseline policy.pt, or a shipped policy's name (default: a1_baseline)",
     )
-    p.add_argument("--target-minutes", type=float, default=7.0, help="median time to protection (default 7)")
-    p.add_argument("--record-seconds", type=float, default=40.0, help="walking recorded (default 40 s)")
-    p.add_argument("--minutes", type=float, default=30.0, help="longest replay (default 30)")
-    p.add_argument("--payload", type=float, default=3.0)
-    p.add_argument("--vx", type=float, default=1.0)
-    p.add_argument("--ambient", type=float, default=25.0)
-    p.add_argument("--init-temp", type=float, default=35.0)
-    p.add_argument("--num-envs", type=int, default=16)
+    p.add_argument(
+        "--target-minutes", type=positive_float, default=7.0, help="median time to protection (default 7)"
+    )
+    p.add_argument(
+        "--record-seconds", type=positive_float, default=40.0, help="walking recorded (default 40 s)"
+    )
+    p.add_argument("--minutes", type=positive_float, default=30.0, help="longest replay (default 30)")
+    p.add_argument("--payload", type=non_negative_float, default=3.0)
+    p.add_argument("--vx", type=finite_float, default=1.0)
+    p.add_argument("--ambient", type=finite_float, default=25.0)
+    p.add_argument("--init-temp", type=finite_float, default=35.0)
+    p.add_argument("--num-envs", type=positive_int, default=16)
     p.add_argument("--device", help="cuda or cpu (default: cuda when present)")
     p.add_argument("--write", action="store_true", help="record the result in the thermal parameter file")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
@@ -203,4 +215,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_main(main))

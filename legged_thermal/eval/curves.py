@@ -16,13 +16,14 @@ run that shared it included.
 
 from __future__ import annotations
 
-import argparse
 import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from legged_thermal.cli import ArgumentParser, run_main
+from legged_thermal.errors import InputError
 from legged_thermal.eval.plots import file_labels
 from legged_thermal.telemetry.mcap_log import load_arrays
 
@@ -90,7 +91,7 @@ def plot_curves(
     labels = file_labels(paths, labels if labels is not None else default)
     runs = [load_run(path) for path in paths]
     if not any(key in run for run in runs for key, _ in CURVES):
-        raise ValueError(f"none of {[key for key, _ in CURVES]} is in {list(map(str, paths))}")
+        raise InputError(f"none of {[key for key, _ in CURVES]} is in {list(map(str, paths))}")
     columns = 4
     rows = -(-len(CURVES) // columns)
     fig, axes = plt.subplots(rows, columns, figsize=(4.0 * columns, 3.0 * rows), squeeze=False)
@@ -125,7 +126,7 @@ def plot_curves(
 
 def main(argv: Sequence[str] | None = None) -> Path:
     """Command line: ``python -m legged_thermal.eval.curves RUN/train.mcap|RUN [...] --out FILE.png``."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("paths", nargs="+", help="train.mcap files or run folders of the runs")
     parser.add_argument("--out", required=True, help="PNG file to write")
     parser.add_argument("--labels", help="comma-separated labels (default: the run folders' names)")
@@ -139,4 +140,4 @@ def main(argv: Sequence[str] | None = None) -> Path:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_main(main))

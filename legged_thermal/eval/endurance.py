@@ -9,7 +9,7 @@ it too. The statistics are taken over the time each robot was walking.
 
 The last line of ``--json`` output is one JSON object: the statistics of
 :func:`legged_thermal.eval.scenario.summarise` and the run's policy, backend, scenario, wall time and
-provenance (``run_info``).
+provenance (``run_info``); :func:`evaluate` is that run, for :mod:`legged_thermal.eval.sim2sim` too.
 """
 
 from __future__ import annotations
@@ -17,22 +17,37 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
+from typing import Any
 
 from legged_thermal.eval.scenario import POLICY_HELP, TERRAINS, Scenario, default_backend, policy_path
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    from legged_thermal.cli import (
+        ArgumentParser,
+        finite_float,
+        non_negative_float,
+        positive_float,
+        positive_int,
+    )
     from legged_thermal.sim import BACKENDS
 
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", help=POLICY_HELP)
-    p.add_argument("--minutes", type=float, default=30.0, help="simulated minutes (default 30)")
-    p.add_argument("--payload", type=float, default=3.0, help="payload on the back [kg] (default 3)")
-    p.add_argument("--vx", type=float, default=1.0, help="forward command [m/s] (default 1.0)")
-    p.add_argument("--ambient", type=float, default=25.0, help="ambient temperature [C] (default 25)")
-    p.add_argument("--init-temp", type=float, default=35.0, help="initial motor temperature [C] (default 35)")
-    p.add_argument("--t-protect", type=float, help="protection temperature [C] (default: the policy's T_max)")
-    p.add_argument("--num-envs", type=int, default=16, help="robots (default 16)")
+    p.add_argument("--minutes", type=positive_float, default=30.0, help="simulated minutes (default 30)")
+    p.add_argument(
+        "--payload", type=non_negative_float, default=3.0, help="payload on the back [kg] (default 3)"
+    )
+    p.add_argument("--vx", type=finite_float, default=1.0, help="forward command [m/s] (default 1.0)")
+    p.add_argument("--ambient", type=finite_float, default=25.0, help="ambient temperature [C] (default 25)")
+    p.add_argument(
+        "--init-temp", type=finite_float, default=35.0, help="initial motor temperature [C] (default 35)"
+    )
+    p.add_argument(
+        "--t-protect", type=finite_float, help="protection temperature [C] (default: the policy's T_max)"
+    )
+    p.add_argument("--num-envs", type=positive_int, default=16, help="robots (default 16)")
     p.add_argument("--device", help="cuda or cpu (default: cuda when present)")
     p.add_argument(
         "--backend",
@@ -49,22 +64,99 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--mcap", help="write telemetry of env 0 to this MCAP file")
-    p.add_argument("--mcap-every", type=int, default=5, help="log every N-th control step (default 5)")
+    p.add_argument(
+        "--mcap-every", type=positive_int, default=5, help="log every N-th control step (default 5)"
+    )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="task config override")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     return p.parse_args(argv)
 
 
+def evaluate(
+    source: Path,
+    scenario: Scenario,
+    device: str,
+    *,
+    extra: list[str] = (),  # type: ignore[assignment]
+    mcap: str | None = None,
+    mcap_every: int = 5,
+) -> dict[str, Any]:
+    """The endurance result of the exported policy ``source`` in ``scenario`` on ``device``.
+
+    Args:
+        source: ``policy.pt`` (its ``policy.json`` beside it).
+        scenario: The run; the protection temperature defaults to the policy's ``t_max_C``.
+        device: Where the env runs.
+        extra: Further task config overrides (``--set``).
+        mcap: Telemetry of env 0 to this MCAP file, or None.
+        mcap_every: Log every N-th control step.
+
+    Returns:
+        The statistics of :func:`legged_thermal.eval.scenario.summarise` and the run's ``wall_s``,
+        ``policy``, ``backend``, ``scenario`` (payload, ambient, initial temperature, terrain, robot) and
+        ``run_info``.
+    """
+    from legged_thermal.eval.scenario import load_policy_for_eval, open_telemetry, run
+    from legged_thermal.provenance import run_info
+
+    env, policy, spec = load_policy_for_eval(source, scenario, device, extra=extra)
+    t_protect = scenario.t_protect if scenario.t_protect is not None else float(spec["t_max_C"])
+    print(
+        f"endurance: {source} on {device} ({scenario.backend}), {scenario.num_envs} envs, "
+        f"{scenario.minutes:g} min, {scenario.payload:g} kg, v_x {scenario.vx:g} m/s, "
+        f"protection at {t_protect:g} C"
+        + (", rough ground" if scenario.terrain == "rough" else "")
+        + (f", robot model {scenario.robot}" if scenario.robot != "a1" else "")
+    )
+    start = time.perf_counter()
+    with open_telemetry(mcap, env) as telemetry:
+        result = run(env, policy, scenario, t_protect=t_protect, telemetry=telemetry, log_every=mcap_every)
+    result["wall_s"] = round(time.perf_counter() - start, 1)
+    result["policy"] = str(source)
+    result["backend"] = scenario.backend
+    result["scenario"] = {
+        "payload_kg": scenario.payload,
+        "ambient_C": scenario.ambient,
+        "init_temp_C": scenario.init_temp,
+        "terrain": scenario.terrain,
+        "robot": scenario.robot,
+    }
+    result["run_info"] = run_info(device, scenario.seed)
+    if mcap:
+        print(f"telemetry written to {mcap}")
+    return result
+
+
+def summary_line(result: dict[str, Any]) -> str:
+    """One line of an :func:`evaluate` result: protection, falls, hottest motor, tracking."""
+    mtp = result["minutes_to_protection"]
+    return (
+        f"minutes to protection (median): {mtp if mtp is not None else 'none within the run'}; "
+        f"tripped {result['tripped']}/{result['num_envs']}, falls {result['falls']}, "
+        f"hottest {result['hottest_motor']}, "
+        f"v_x {_number(result['vx_mean'])} m/s (error {_number(result['vx_error_mean'])})"
+    )
+
+
+def _number(value: float | None) -> str:
+    """A statistic for the summary line: 3 decimals, or ``n/a`` (null: no robot walked past warm-up)."""
+    return "n/a" if value is None else f"{value:.3f}"
+
+
+def print_result(result: dict[str, Any], *, as_json: bool) -> None:
+    """Print the :func:`summary_line` of ``result``, and with ``as_json`` the result as one JSON line."""
+    print(summary_line(result))
+    if as_json:
+        print(json.dumps(result))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from legged_thermal.device import default_device
-    from legged_thermal.eval.scenario import load_policy_for_eval, open_telemetry, run
     from legged_thermal.interrupts import interrupt_on_sigterm
-    from legged_thermal.provenance import run_info
 
     interrupt_on_sigterm()
     device = args.device or default_device()
-    backend = args.backend or default_backend(device)
     scenario = Scenario(
         minutes=args.minutes,
         payload=args.payload,
@@ -74,45 +166,17 @@ def main(argv: list[str] | None = None) -> int:
         t_protect=args.t_protect,
         num_envs=args.num_envs,
         seed=args.seed,
-        backend=backend,
+        backend=args.backend or default_backend(device),
         terrain=args.terrain,
     )
-    source = policy_path(args.policy)
-    env, policy, spec = load_policy_for_eval(source, scenario, device, extra=args.set)
-    t_protect = scenario.t_protect if scenario.t_protect is not None else float(spec["t_max_C"])
-    print(
-        f"endurance: {source} on {device} ({backend}), {scenario.num_envs} envs, "
-        f"{scenario.minutes:g} min, {scenario.payload:g} kg, v_x {args.vx:g} m/s, "
-        f"protection at {t_protect:g} C" + (", rough ground" if scenario.terrain == "rough" else "")
+    result = evaluate(
+        policy_path(args.policy), scenario, device, extra=args.set, mcap=args.mcap, mcap_every=args.mcap_every
     )
-    start = time.perf_counter()
-    with open_telemetry(args.mcap, env) as telemetry:
-        result = run(
-            env, policy, scenario, t_protect=t_protect, telemetry=telemetry, log_every=args.mcap_every
-        )
-    result["wall_s"] = round(time.perf_counter() - start, 1)
-    result["policy"] = str(source)
-    result["backend"] = backend
-    result["scenario"] = {
-        "payload_kg": scenario.payload,
-        "ambient_C": scenario.ambient,
-        "init_temp_C": scenario.init_temp,
-        "terrain": scenario.terrain,
-    }
-    result["run_info"] = run_info(device, scenario.seed)
-    if args.mcap:
-        print(f"telemetry written to {args.mcap}")
-    mtp = result["minutes_to_protection"]
-    print(
-        f"minutes to protection (median): {mtp if mtp is not None else 'none within the run'}; "
-        f"tripped {result['tripped']}/{env.num_envs}, falls {result['falls']}, "
-        f"hottest {result['hottest_motor']}, "
-        f"v_x {result['vx_mean']:.3f} m/s (error {result['vx_error_mean']:.3f})"
-    )
-    if args.json:
-        print(json.dumps(result))
+    print_result(result, as_json=args.json)
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from legged_thermal.cli import run_main
+
+    raise SystemExit(run_main(main))

@@ -14,7 +14,6 @@ torques about a quarter lower.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
@@ -22,6 +21,8 @@ from typing import Any
 
 import torch
 
+from legged_thermal.cli import ArgumentParser, positive_float, run_main
+from legged_thermal.errors import InputError
 from legged_thermal.eval.calibrate import minutes_to_protection_grid
 
 FACTORS = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6)
@@ -80,24 +81,27 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     from legged_thermal.thermal import load_thermal_params
 
-    p = argparse.ArgumentParser(
-        prog="python -m legged_thermal.eval.headroom", description=__doc__.splitlines()[0]
-    )
+    p = ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument(
         "endurance_json", type=Path, help="result of `python -m legged_thermal.eval.endurance --json`"
     )
-    p.add_argument("--minutes", type=float, default=30.0, help="horizon (default 30)")
+    p.add_argument("--minutes", type=positive_float, default=30.0, help="horizon (default 30)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     args = p.parse_args(argv)
     try:
         endurance = json.loads(args.endurance_json.read_text())
         torque_rms, scenario = endurance["torque_rms_Nm"], endurance["scenario"]
         t_protect = float(endurance["t_protect_C"])
-    except (OSError, ValueError, KeyError) as error:
-        raise SystemExit(
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise InputError(
             f"{args.endurance_json}: expected an endurance result with 'torque_rms_Nm', 'scenario' and "
             f"'t_protect_C' (python -m legged_thermal.eval.endurance --json): {error!r}"
-        ) from error
+        ) from None
+    if None in torque_rms.values():
+        raise InputError(
+            f"{args.endurance_json}: its torque_rms_Nm are null (no robot walked past the warm-up); expected "
+            "the torques of a run"
+        )
     params = load_thermal_params()
     headroom = torque_headroom(
         params, torque_rms, init_temp=float(scenario["init_temp_C"]), ambient=float(scenario["ambient_C"]),
@@ -115,4 +119,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_main(main))

@@ -27,7 +27,6 @@ imported only when plotting, so ``--help`` is fast.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import os
 from collections.abc import Sequence
@@ -36,6 +35,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from legged_thermal.errors import InputError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -198,7 +199,7 @@ def load_rollout(
     log = load_robot_log(path, env=env)
     keep = log["t"] >= t_start_s
     if not keep.any():
-        raise ValueError(f"{path} has no samples at or after t = {t_start_s} s (it ends at {log['t'][-1]} s)")
+        raise InputError(f"{path} has no samples at or after t = {t_start_s} s (it ends at {log['t'][-1]} s)")
     return Rollout(label, {k: v if k.endswith("_names") else v[keep] for k, v in log.items()})
 
 
@@ -409,7 +410,7 @@ def file_labels(paths: Sequence[str | os.PathLike[str]], labels: Sequence[str] |
             return [f"{stem} ({i})" for i, stem in enumerate(stems)]
         return stems
     if len(labels) != len(paths):
-        raise ValueError(f"give one label per file: {len(paths)} files, labels {list(labels)}")
+        raise InputError(f"give one label per file: {len(paths)} files, labels {list(labels)}")
     return list(labels)
 
 
@@ -445,7 +446,7 @@ def make_plots(
     import matplotlib.pyplot as plt
 
     if not 1 <= len(paths) <= 2:
-        raise ValueError(f"give one or two telemetry files, got {len(paths)}")
+        raise InputError(f"give one or two telemetry files, got {len(paths)}")
     if t_max_C is None:
         from legged_thermal.thermal.cbf import CBFConfig
 
@@ -474,16 +475,24 @@ def make_plots(
 
 def main(argv: Sequence[str] | None = None) -> list[Path]:
     """Command line: ``python -m legged_thermal.eval.plots A.mcap [B.mcap] --out DIR``."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    from legged_thermal.cli import ArgumentParser, finite_float, non_negative_float, non_negative_int
+
+    parser = ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("paths", nargs="+", help="one or two telemetry MCAP files (reference policy first)")
     parser.add_argument("--out", required=True, help="folder for the PNG files")
     parser.add_argument("--labels", help="comma-separated labels, e.g. baseline,thermal")
-    parser.add_argument("--env", type=int, default=0, help="logged env id to plot")
+    parser.add_argument("--env", type=non_negative_int, default=0, help="logged env id to plot")
     parser.add_argument(
-        "--t-max", type=float, help="motor temperature limit [degC] (default: T_max of the default barrier)"
+        "--t-max",
+        type=finite_float,
+        help="motor temperature limit [degC] (default: T_max of the default barrier)",
     )
-    parser.add_argument("--t-start", type=float, default=0.0, help="skip samples before this time [s]")
-    parser.add_argument("--contact-threshold", type=float, default=5.0, help="stance force threshold [N]")
+    parser.add_argument(
+        "--t-start", type=non_negative_float, default=0.0, help="skip samples before this time [s]"
+    )
+    parser.add_argument(
+        "--contact-threshold", type=non_negative_float, default=5.0, help="stance force threshold [N]"
+    )
     args = parser.parse_args(argv)
     if len(args.paths) > 2:
         parser.error(f"give one or two files, got {len(args.paths)}")
@@ -505,4 +514,6 @@ def main(argv: Sequence[str] | None = None) -> list[Path]:
 
 
 if __name__ == "__main__":
-    main()
+    from legged_thermal.cli import run_main
+
+    raise SystemExit(run_main(main))

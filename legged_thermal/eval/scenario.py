@@ -40,12 +40,19 @@ StepCallback = Callable[[int, Any, Any, dict[str, Any]], bool | None]
 
 
 def policy_path(arg: str | None) -> Path:
-    """The ``policy.pt`` that a ``--policy`` argument names (see :data:`POLICY_HELP`)."""
-    from legged_thermal.resources import default_policy, shipped_policy
+    """The ``policy.pt`` that a ``--policy`` argument names (see :data:`POLICY_HELP`).
+
+    Raises:
+        InputError: ``arg`` is a name (no ``/``, no ``.pt``) but not a shipped policy's.
+    """
+    from legged_thermal.errors import InputError
+    from legged_thermal.resources import SHIPPED_POLICIES, default_policy, shipped_policy
 
     if arg is None:
         return default_policy()
     if "/" not in arg and not arg.endswith(".pt"):
+        if arg not in SHIPPED_POLICIES:
+            raise InputError(f"--policy {arg!r}: expected {POLICY_HELP}")
         return shipped_policy(arg)
     return Path(arg)
 
@@ -86,10 +93,17 @@ class Scenario:
     terrain: str = "flat"
     """Ground: ``flat`` (the plane) or ``rough`` (the training heightfield, periodic, with every robot
     moved back by whole periods when it walks off the tile, so that it stays on it for any duration)."""
+    robot: str = "a1"
+    """The robot's model (``SimConfig.robot``): ``a1``, the project's, or ``a1_menagerie``, MuJoCo Menagerie's
+    (plain MuJoCo only: the sim-to-sim check)."""
 
     def __post_init__(self) -> None:
+        from legged_thermal.sim.robot import ROBOT_MODELS
+
         if self.terrain not in TERRAINS:
             raise ValueError(f"Scenario.terrain must be one of {', '.join(TERRAINS)}, got {self.terrain!r}")
+        if self.robot not in ROBOT_MODELS:
+            raise ValueError(f"Scenario.robot must be one of {', '.join(ROBOT_MODELS)}, got {self.robot!r}")
 
     @property
     def vx(self) -> float:
@@ -109,6 +123,7 @@ def scenario_overrides(scenario: Scenario) -> list[str]:
         f"env.num_envs={scenario.num_envs}",
         f"seed={scenario.seed}",
         *ground,
+        f'sim.robot="{scenario.robot}"',
         f"env.episode_length_s={scenario.minutes * 60.0 + 60.0}",
         f"env.commands.lin_vel_x=[{vx}, {vx}]",
         f"env.commands.lin_vel_y=[{vy}, {vy}]",
@@ -231,6 +246,8 @@ class Tally:
         self.stopped = torch.zeros(n, dtype=torch.bool, device=dev)
         self.tripped = torch.zeros(n, dtype=torch.bool, device=dev)
         self.fell = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.blown_up = torch.zeros(n, dtype=torch.bool, device=dev)
+        """Robots whose simulation became non-finite, restarted by the env: stopped, counted apart."""
         self.stop_step = torch.full((n,), self.num_steps, dtype=torch.long, device=dev)
         """Control steps each robot walked (``num_steps`` if it never stopped)."""
         self.max_temperature = env.thermal.motor_temperature.clone()
@@ -241,8 +258,9 @@ class Tally:
         self.vx_window = zeros(WINDOW_STEPS)
         """Forward velocity of the last WINDOW_STEPS steps, a ring buffer [m/s]."""
 
-    def update(self, step: int, dones: Any, time_outs: Any) -> Any:
-        """Stop the robots that fell or tripped protection at control step ``step``; add the walkers.
+    def update(self, step: int, dones: Any, time_outs: Any, nonfinite: Any = None) -> Any:
+        """Stop the robots that fell, tripped protection or blew up (``nonfinite``, the env's mask of
+        robots restarted for a non-finite state; None: none) at control step ``step``; add the walkers.
 
         Returns:
             The robots that were walking before this step (num_envs,) [bool].
@@ -252,14 +270,16 @@ class Tally:
         env = self.env
         temperature = env.thermal.motor_temperature
         walking = ~self.stopped
+        blown_up = walking & nonfinite if nonfinite is not None else torch.zeros_like(walking)
         newly_fell = walking & dones & ~time_outs
-        over = walking & ~newly_fell & (temperature >= self.t_protect).any(dim=1)
+        over = walking & ~newly_fell & ~blown_up & (temperature >= self.t_protect).any(dim=1)
         self.fell |= newly_fell
         self.tripped |= over
-        now_stopped = newly_fell | over
+        self.blown_up |= blown_up
+        now_stopped = newly_fell | over | blown_up
         self.stop_step = torch.where(now_stopped, torch.full_like(self.stop_step, step + 1), self.stop_step)
         self.stopped |= now_stopped
-        active = walking & ~newly_fell
+        active = walking & ~newly_fell & ~blown_up
         self.max_temperature = torch.where(
             active.unsqueeze(1), torch.maximum(self.max_temperature, temperature), self.max_temperature
         )
@@ -294,21 +314,25 @@ def run(
     telemetry: Any = None,
     log_every: int = 1,
     progress: bool = True,
+    perturb: Callable[[Any, int], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``policy`` in ``env`` for the scenario, protection at ``t_protect`` [C]; see :func:`summarise`.
 
     ``telemetry`` (from :func:`open_telemetry`) logs every ``log_every``-th step; ``progress`` prints a
-    line per simulated minute.
+    line per simulated minute; ``perturb(env, step)``, called after each control step ``step``, may set
+    disturbances for the steps that follow (pushes).
     """
     tally = Tally(env, scenario, t_protect)
     start, next_report = time.perf_counter(), 60.0
 
     def on_step(step: int, obs: Any, dones: Any, extras: dict[str, Any]) -> bool:
         nonlocal next_report
-        walking = tally.update(step, dones, extras["time_outs"])
+        walking = tally.update(step, dones, extras["time_outs"], extras.get("nonfinite"))
         sim_s = (step + 1) * env.dt
         if telemetry is not None and step % log_every == 0:
             telemetry.log_step(sim_s, env.snapshot())
+        if perturb is not None:
+            perturb(env, step)
         if progress and sim_s >= next_report:
             next_report += 60.0
             print(
@@ -332,7 +356,10 @@ def summarise(tally: Tally) -> dict[str, Any]:
     ``vx_mean``, ``vx_error_mean`` [m/s] (mean |v_x^cmd - v_x| of the 1 s moving average of v_x, so the
     velocity swing within a stride is not counted as error), ``vx_error_instant_mean`` (the same of the
     raw v_x), ``torque_rms_Nm`` per joint,
-    ``base_height_mean_m``, ``pitch_mean_rad`` (positive = nose down).
+    ``base_height_mean_m``, ``pitch_mean_rad`` (positive = nose down), ``samples`` (robot-steps behind the
+    statistics over the walking time: 0 when no robot walked past the warm-up, and then those are null),
+    ``nonfinite_resets`` (robots stopped because their simulation became non-finite and the env restarted
+    them; 0 in a healthy run).
     """
     import torch
 
@@ -342,10 +369,15 @@ def summarise(tally: Tally) -> dict[str, Any]:
     per_env = [float(m) if bool(t) else None for m, t in zip(minutes, tripped.cpu(), strict=True)]
     ranked = sorted(float(m) if bool(t) else math.inf for m, t in zip(minutes, tripped.cpu(), strict=True))
     median = ranked[(len(ranked) - 1) // 2]
-    steps = tally.steps.sum().clamp(min=1.0)
+    samples = float(tally.steps.sum())
+
+    def mean(total: Any, digits: int) -> float | None:
+        """``total`` per sample, rounded; None (no data) without samples, never a made-up 0."""
+        return round(float(total) / samples, digits) if samples > 0 else None
+
     motor_max = tally.max_temperature.max(dim=0).values.cpu()
     hottest = names[int(torch.argmax(tally.max_temperature.mean(dim=0)))]
-    tau_rms = torch.sqrt(tally.tau_sq.sum(dim=0) / steps).cpu()
+    tau_sq = tally.tau_sq.sum(dim=0).cpu()
     return {
         "minutes_to_protection": None if math.isinf(median) else round(median, 3),
         "minutes_to_protection_per_env": [None if m is None else round(m, 3) for m in per_env],
@@ -357,11 +389,16 @@ def summarise(tally: Tally) -> dict[str, Any]:
         "hottest_motor": hottest,
         "max_temperature_C": {n: round(float(t), 2) for n, t in zip(names, motor_max, strict=True)},
         "vx_command": scenario.vx,
-        "vx_mean": round(float(tally.vx.sum() / steps), 4),
-        "vx_error_mean": round(float(tally.vx_abs_err.sum() / steps), 4),
-        "vx_error_instant_mean": round(float(tally.vx_abs_err_instant.sum() / steps), 4),
-        "torque_rms_Nm": {n: round(float(t), 3) for n, t in zip(names, tau_rms, strict=True)},
-        "base_height_mean_m": round(float(tally.height.sum() / steps), 4),
-        "pitch_mean_rad": round(float(tally.pitch.sum() / steps), 4),
+        "vx_mean": mean(tally.vx.sum(), 4),
+        "vx_error_mean": mean(tally.vx_abs_err.sum(), 4),
+        "vx_error_instant_mean": mean(tally.vx_abs_err_instant.sum(), 4),
+        "torque_rms_Nm": {
+            n: None if samples == 0 else round(math.sqrt(float(t) / samples), 3)
+            for n, t in zip(names, tau_sq, strict=True)
+        },
+        "base_height_mean_m": mean(tally.height.sum(), 4),
+        "pitch_mean_rad": mean(tally.pitch.sum(), 4),
         "walking_minutes_mean": round(float(tally.steps.mean()) * env.dt / 60.0, 3),
+        "samples": int(samples),
+        "nonfinite_resets": int(tally.blown_up.sum()),
     }

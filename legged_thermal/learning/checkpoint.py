@@ -16,12 +16,15 @@ import os
 import pickle
 import re
 import tempfile
+import warnings
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
 import torch
+
+from legged_thermal.errors import InputError
 
 CHECKPOINT_FORMAT_VERSION = 1
 """Version of the ``legged_thermal`` block in checkpoints."""
@@ -32,11 +35,12 @@ METADATA_KEY = "legged_thermal"
 _CHECKPOINT_NAME = re.compile(r"^model_(\d+)\.pt$")
 
 
-class CheckpointError(RuntimeError):
-    """A file that is not a readable legged_thermal checkpoint."""
+class CheckpointError(InputError, RuntimeError):
+    """A file that is not a readable legged_thermal checkpoint or exported policy (truncated, corrupt, or
+    another kind of file)."""
 
 
-class SpecMismatchError(ValueError):
+class SpecMismatchError(InputError):
     """A checkpoint or exported policy made for different observations or a different model."""
 
 
@@ -94,6 +98,33 @@ def latest_checkpoint(run_dir: str | os.PathLike) -> Path | None:
     return checkpoints[-1] if checkpoints else None
 
 
+def latest_complete_checkpoint(
+    run_dir: str | os.PathLike, *, on_skip: Callable[[str], None] | None = None
+) -> Path | None:
+    """The ``model_<iteration>.pt`` with the highest iteration in ``run_dir`` that loads, or None.
+
+    :func:`save_checkpoint` never leaves a partial ``model_*.pt`` (a process killed mid-write leaves a
+    ``.model_*.pt.*.tmp`` file, which this ignores), but a file can still be damaged afterwards (a full
+    disk, a copy cut short); such a file is skipped for the one before it.
+
+    Args:
+        run_dir: The run folder.
+        on_skip: Called with a one-line message naming each newer file skipped; None: ``warnings.warn``.
+    """
+    for path in reversed(list_checkpoints(run_dir)):
+        try:
+            load_checkpoint(path, map_location="cpu")
+        except CheckpointError as error:
+            message = f"{error} Skipped it for the checkpoint before it."
+            if on_skip is None:
+                warnings.warn(message, stacklevel=2)
+            else:
+                on_skip(message)
+            continue
+        return path
+    return None
+
+
 def load_checkpoint(
     path: str | os.PathLike, *, expected: dict[str, Any] | None = None, map_location: str | None = None
 ) -> dict[str, Any]:
@@ -120,6 +151,7 @@ def load_checkpoint(
         listing = ", ".join(p.name for p in available) if available else "none"
         raise FileNotFoundError(f"Checkpoint {path} does not exist. Checkpoints in {path.parent}: {listing}.")
     try:
+        check_archive(path)
         data = torch.load(path, map_location=map_location, weights_only=False)
     except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as error:
         raise CheckpointError(
@@ -142,6 +174,16 @@ def load_checkpoint(
                 + "\n  ".join(differences)
             )
     return data
+
+
+def check_archive(path: str | os.PathLike) -> None:
+    """Raise ``zipfile.BadZipFile`` unless ``path`` is a zip archive (``torch.save``'s and TorchScript's
+    format) whose every member matches its CRC: ``torch.load`` does not check them, and would load damaged
+    bytes as weights."""
+    with zipfile.ZipFile(path) as archive:
+        damaged = archive.testzip()
+    if damaged is not None:
+        raise zipfile.BadZipFile(f"member {damaged} fails its CRC check")
 
 
 def checkpoint_metadata(

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from legged_thermal.config import check_fields
+
 
 @dataclass(frozen=True)
 class SymmetryConfig:
@@ -26,6 +28,9 @@ class SymmetryConfig:
     actions."""
     mirror_loss_coeff: float = 0.0
     """Weight of the mirror loss."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, non_negative=("mirror_loss_coeff",))
 
     @property
     def enabled(self) -> bool:
@@ -70,6 +75,17 @@ class PPOConfig:
     symmetry: SymmetryConfig = field(default_factory=SymmetryConfig)
     """Left-right mirror symmetry (rsl-rl's extension): data augmentation and/or a mirror loss."""
 
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=(
+                "learning_rate", "num_learning_epochs", "num_mini_batches", "desired_kl", "clip_param",
+                "gamma", "max_grad_norm",
+            ),
+            non_negative=("value_loss_coef", "entropy_coef"),
+            fraction=("gamma", "lam"),
+        )  # fmt: skip
+
 
 @dataclass(frozen=True)
 class HIOConfig:
@@ -99,6 +115,16 @@ class HIOConfig:
     max_grad_norm: float = 10.0
     """Encoder gradient-norm clip."""
 
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=(
+                "latent_dim", "num_prototypes", "temperature", "sinkhorn_eps", "sinkhorn_iterations",
+                "max_grad_norm",
+            ),
+            non_negative=("learning_rate",),
+        )  # fmt: skip
+
 
 @dataclass(frozen=True)
 class PolicyConfig:
@@ -118,6 +144,9 @@ class PolicyConfig:
     """Running mean/std normalisation of the actor input (the history); exported with the policy."""
     critic_obs_normalization: bool = False
     """Running mean/std normalisation of the critic input."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("init_noise_std",))
 
 
 @dataclass(frozen=True)
@@ -145,6 +174,13 @@ class RunnerConfig:
     """Per-iteration console output: one line, rsl-rl's full block, or nothing."""
     console_keys: tuple[str, ...] = ("thermal/max_temperature", "Loss/hio_vel_error_mps")
     """Extra logged scalars shown on the concise line (env ``log`` keys or full tags), when present."""
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=("num_steps_per_env", "save_interval"),
+            non_negative=("max_iterations", "max_minutes"),
+        )
 
 
 @dataclass(frozen=True)

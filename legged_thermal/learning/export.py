@@ -21,6 +21,7 @@ import importlib.util
 import json
 import os
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -28,8 +29,10 @@ import torch
 from rsl_rl.models import MLPModel
 
 from legged_thermal.learning.checkpoint import (
+    CheckpointError,
     SpecMismatchError,
     atomic_write,
+    check_archive,
     spec_differences,
     to_json_value,
 )
@@ -102,6 +105,7 @@ def read_policy_spec(path: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
 
     Raises:
         FileNotFoundError: ``policy.pt`` or the ``policy.json`` beside it is missing.
+        CheckpointError: ``policy.json`` is not a JSON object.
         SpecMismatchError: ``policy.json`` has another format version.
     """
     path = Path(path)
@@ -114,7 +118,12 @@ def read_policy_spec(path: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
             f"{spec_path} is missing: {policy_path} has no policy.json beside it (observation order, "
             "scales, history length); re-export it with legged_thermal.learning.export."
         )
-    spec = json.loads(spec_path.read_text())
+    try:
+        spec = json.loads(spec_path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CheckpointError(f"{spec_path} is not a policy spec: not JSON ({error}).") from None
+    if not isinstance(spec, dict):
+        raise CheckpointError(f"{spec_path} is not a policy spec: JSON {type(spec).__name__}, not an object.")
     if spec.get("format_version") != POLICY_FORMAT_VERSION:
         raise SpecMismatchError(
             f"{spec_path} has format_version {spec.get('format_version')!r}; "
@@ -138,6 +147,7 @@ def load_exported_policy(
 
     Raises:
         FileNotFoundError: ``policy.pt`` or the ``policy.json`` beside it is missing.
+        CheckpointError: ``policy.pt`` is truncated, corrupt or not TorchScript, or ``policy.json`` not JSON.
         SpecMismatchError: The spec differs; the message names each differing key with both values.
     """
     policy_path, spec = read_policy_spec(path)
@@ -149,7 +159,15 @@ def load_exported_policy(
                 f"{spec_path} differs from the environment's policy spec:\n  "
                 + "\n  ".join(f"policy.json {line}" for line in differences)
             )
-    return torch.jit.load(str(policy_path), map_location="cpu"), spec
+    try:
+        check_archive(policy_path)
+        module = torch.jit.load(str(policy_path), map_location="cpu")
+    except (RuntimeError, OSError, ValueError, zipfile.BadZipFile) as error:
+        raise CheckpointError(
+            f"{policy_path} is not an exported policy or is corrupt/truncated ({type(error).__name__}: "
+            f"{error})."
+        ) from None
+    return module, spec
 
 
 def _export_onnx(actor_model: MLPModel, obs_dim: int, path: Path) -> None:

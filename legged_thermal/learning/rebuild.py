@@ -22,6 +22,7 @@ from typing import Any
 
 import torch
 
+from legged_thermal.cli import ArgumentParser, positive_float, run_main
 from legged_thermal.learning.checkpoint import (
     METADATA_KEY,
     SpecMismatchError,
@@ -84,15 +85,15 @@ def rebuild_checkpoint(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policy", required=True, help="exported policy.pt (with its policy.json)")
     parser.add_argument(
         "--donor", required=True, help="checkpoint of the same model (critic, noise, optimisers)"
     )
     parser.add_argument("--out", required=True, help="checkpoint file to write")
-    parser.add_argument("--std", type=float, help="action noise of every joint (default: the donor's)")
+    parser.add_argument(
+        "--std", type=positive_float, help="action noise of every joint (default: the donor's)"
+    )
     args = parser.parse_args(argv)
     donor = load_checkpoint(args.donor, map_location="cpu")
     out = save_checkpoint(args.out, rebuild_checkpoint(args.policy, donor, std=args.std))
@@ -100,4 +101,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_main(main))

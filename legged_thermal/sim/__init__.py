@@ -2,9 +2,12 @@
 
 - :mod:`~legged_thermal.sim.backend`: ``SimBackend``, the interface the environment drives;
 - :mod:`~legged_thermal.sim.newton`: ``A1Sim``, Newton ``SolverMuJoCo`` (MuJoCo-Warp) worlds with a Warp PD
-  torque loop (CPU or CUDA), :mod:`~legged_thermal.sim.newton_model`, their model and solver, and
-  :mod:`~legged_thermal.sim.kernels`, their Warp kernels;
-- :mod:`~legged_thermal.sim.mujoco`: ``MujocoA1Sim``, plain MuJoCo on the CPU;
+  torque loop (CPU or CUDA), :mod:`~legged_thermal.sim.newton_model`, their model and solver,
+  :mod:`~legged_thermal.sim.newton_hooks`, their randomisation hooks, :mod:`~legged_thermal.sim.joint_params`,
+  their joints' friction, damping, armature and PD gain scales, and :mod:`~legged_thermal.sim.kernels`,
+  their Warp kernels;
+- :mod:`~legged_thermal.sim.mujoco`: ``MujocoA1Sim``, plain MuJoCo on the CPU, and
+  :mod:`~legged_thermal.sim.mujoco_model`, its robot's model;
 - :mod:`~legged_thermal.sim.terrain`: the spawn points and the paper's periodic heightfield, which both
   backends build alike from ``SimConfig`` (plane or heightfield);
 - :mod:`~legged_thermal.sim.robot`: joint, foot and body names, the MJCF, the default pose;
@@ -43,11 +46,17 @@ def make_sim(backend: str, cfg: SimConfig, num_envs: int, device: str, *, seed: 
         seed: Seed of the terrain generator.
 
     Raises:
-        ValueError: An unknown backend, or the mujoco backend on a non-CPU device.
+        ValueError: An unknown backend, the mujoco backend on a non-CPU device, or the newton backend with
+            a robot model other than the project's (``cfg.robot``).
     """
     import torch
 
     if backend == "newton":
+        if cfg.robot != "a1":
+            raise ValueError(
+                f"the newton backend simulates the project's A1 only, got sim.robot={cfg.robot!r}; "
+                "use --backend mujoco"
+            )
         from legged_thermal.sim.newton import A1Sim
 
         return A1Sim(cfg, num_envs, device, seed=seed)

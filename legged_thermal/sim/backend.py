@@ -93,6 +93,10 @@ class SimBackend(Protocol):
     contact_overflow: torch.Tensor
     """(N,) int32, nonzero where the last control step dropped contacts or constraint rows for want of
     capacity (MuJoCo-Warp's overflow bits; plain MuJoCo's full-buffer warnings); read it when logging."""
+    nonfinite: torch.Tensor
+    """(N,) bool: the robots whose state became non-finite (NaN or inf: a solver blow-up) in the last step.
+    The step has put them back in the nominal standing pose, so every state tensor is finite; the caller
+    starts new episodes for them (:mod:`legged_thermal.sim.nonfinite`)."""
 
     @property
     def base_height(self) -> torch.Tensor:
@@ -216,9 +220,11 @@ class SimBackend(Protocol):
         """Set the Coulomb (dry) friction of each joint, the gearbox's: MuJoCo's ``dof_frictionloss``.
 
         The simulator's own friction loss, a constraint whose torque is bounded by ``friction``, rather
-        than a smoothed term in the PD law: a joint under a smaller torque stays put, and both backends
-        solve the same model (:mod:`legged_thermal.sim.joint_params`). Each joint with friction adds one
-        constraint row per robot. In effect from the next step; nominal 0 (the MJCF has none).
+        than a smoothed term in the PD law: a joint under a smaller torque stays put but for the slow
+        creep of MuJoCo's soft constraints (0.016 rad/s at two thirds of the friction torque,
+        ``tests/test_randomisation.py``), and both backends solve the same model
+        (:mod:`legged_thermal.sim.joint_params`). Each joint with friction adds one constraint row per
+        robot. In effect from the next step; nominal 0 (the MJCF has none).
 
         Args:
             env_mask: (N,) bool, the robots to change.

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from legged_thermal.config import check_fields
+from legged_thermal.sim.robot import ROBOT_MODELS
+
 PLANE_CAPACITY = (24, 128)
 """(nconmax, njmax) per world on the plane: 4 feet (1 contact each), the trunk box (<= 8) and 4 thigh
 capsules (<= 2 each); 24 pyramidal contacts x 4 rows and the joint-limit rows."""
@@ -49,12 +52,14 @@ class SimConfig:
     """Heightfield only: horizontal distance between height samples [m]."""
 
     hfield_border: float = 10.0
-    """Heightfield only: terrain margin beyond the outermost spawn points [m]; a flat plane lies beyond."""
+    """Heightfield only: margin of the periodic tile beyond the outermost spawn points [m]; the ground goes
+    on ``terrain.WRAP_MARGIN`` further, and a flat plane lies beyond it."""
 
     terrain_wrap: bool = False
     """Heightfield only: move a robot whose trunk leaves the periodic tile back by whole periods (positions
     only: velocities, joints and contacts as they were), so that it walks on the terrain for as long as it
-    likes (the evaluation's rough ground). Off for training, whose episodes stay inside the border."""
+    likes (the evaluation's rough ground). Off for training: its episodes are short, and the few robots
+    that walk past the border go on on the plane beyond."""
 
     env_spacing: float = 2.0
     """Distance between neighbouring spawn points of the centred spawn grid [m]."""
@@ -77,6 +82,11 @@ class SimConfig:
     use_cuda_graph: bool = True
     """Capture the whole control step (all substeps) as one CUDA graph on CUDA devices."""
 
+    robot: str = "a1"
+    """The robot's description (:data:`legged_thermal.sim.robot.ROBOT_MODELS`): ``"a1"``, the project's, or
+    ``"a1_menagerie"``, MuJoCo Menagerie's (plain-MuJoCo backend only; its own contact options and passive
+    joint model, see :func:`legged_thermal.sim.mujoco_model.build_model`)."""
+
     gravity: float = -9.81
     """Gravity along world z [m/s^2]."""
 
@@ -90,8 +100,16 @@ class SimConfig:
             raise ValueError(f"SimConfig.terrain must be 'plane' or 'heightfield', got {self.terrain!r}")
         if self.terrain_wrap and self.terrain != "heightfield":
             raise ValueError("SimConfig.terrain_wrap needs terrain = 'heightfield', got terrain = 'plane'")
-        if self.decimation < 1:
-            raise ValueError(f"SimConfig.decimation must be >= 1, got {self.decimation}")
+        if self.robot not in ROBOT_MODELS:
+            raise ValueError(f"SimConfig.robot must be one of {', '.join(ROBOT_MODELS)}, got {self.robot!r}")
+        check_fields(
+            self,
+            positive=(
+                "sim_dt", "decimation", "torque_limit", "base_init_height", "env_spacing", "hfield_cell_size",
+                "solver_iterations", "ls_iterations",
+            ),
+            non_negative=("kp", "kd", "height_noise", "max_slope", "hfield_border", "nconmax", "njmax"),
+        )  # fmt: skip
 
     @property
     def contact_capacity(self) -> tuple[int, int]:

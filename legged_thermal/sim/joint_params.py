@@ -7,8 +7,9 @@ DOF of every world, and ``SolverMuJoCo.notify_model_changed`` scatters them into
 applies them as plain MuJoCo does in :class:`legged_thermal.sim.mujoco.MujocoA1Sim`, which sets the same
 fields of each robot's ``MjModel``:
 
-- friction loss is a constraint row per joint whose force is bounded by the friction torque: true static
-  friction (a joint stays put under a smaller torque), with no smoothing velocity to choose;
+- friction loss is a constraint row per joint whose force is bounded by the friction torque: static
+  friction (a joint under a smaller torque stays put, but for the slow creep of a soft constraint), with
+  no smoothing velocity to choose;
 - damping enters the implicitfast integrator implicitly, stable at any value;
 - armature adds to the joint's diagonal of the mass matrix (the rotor inertia reflected through the gear).
 

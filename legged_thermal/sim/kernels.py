@@ -12,7 +12,7 @@ import warp as wp
 from mujoco_warp._src.support import contact_force_fn
 from mujoco_warp._src.types import vec5
 
-from legged_thermal.sim.robot import DELAY_SLOTS, NUM_FEET
+from legged_thermal.sim.robot import DELAY_SLOTS, NUM_FEET, NUM_JOINTS
 
 
 @wp.kernel
@@ -215,3 +215,60 @@ def wrap_positions_kernel(
     for b in range(w * bodies_per_world, (w + 1) * bodies_per_world):
         pose = body_q[b]
         body_q[b] = wp.transform(wp.transform_get_translation(pose) + shift, wp.transform_get_rotation(pose))
+
+
+@wp.kernel
+def put_back_nonfinite_kernel(
+    nominal_q: wp.array2d[wp.float32],
+    coords_per_world: int,
+    dofs_per_world: int,
+    # in-out
+    joint_q: wp.array[wp.float32],
+    joint_qd: wp.array[wp.float32],
+    history: wp.array3d[wp.float32],
+    tau_sq_sum: wp.array2d[wp.float32],
+    joint_torque: wp.array2d[wp.float32],
+    torque_rms: wp.array2d[wp.float32],
+    # output
+    nonfinite: wp.array[wp.bool],
+):
+    """Flag each world whose joint coordinates, speeds or RMS torques hold a NaN or an inf, and give it
+    the nominal state: ``nominal_q`` at rest, the target history at its joint angles, zero torques."""
+    w = wp.tid()
+    q0, d0 = w * coords_per_world, w * dofs_per_world
+    bad = wp.int32(0)  # a dynamic variable: changed inside the loops
+    for i in range(coords_per_world):
+        if not wp.isfinite(joint_q[q0 + i]):
+            bad = wp.int32(1)
+    for i in range(dofs_per_world):
+        if not wp.isfinite(joint_qd[d0 + i]):
+            bad = wp.int32(1)
+    for j in range(NUM_JOINTS):
+        if not wp.isfinite(torque_rms[w, j]):
+            bad = wp.int32(1)
+    nonfinite[w] = bad != 0
+    if bad == 0:
+        return
+    for i in range(coords_per_world):
+        joint_q[q0 + i] = nominal_q[w, i]
+    for i in range(dofs_per_world):
+        joint_qd[d0 + i] = 0.0
+    first_joint = coords_per_world - NUM_JOINTS
+    for j in range(NUM_JOINTS):
+        for k in range(DELAY_SLOTS):
+            history[k, w, j] = nominal_q[w, first_joint + j]
+        tau_sq_sum[w, j] = 0.0
+        joint_torque[w, j] = 0.0
+        torque_rms[w, j] = 0.0
+
+
+@wp.kernel
+def clear_flagged_forces_kernel(
+    flagged: wp.array[wp.bool],
+    # in-out
+    slot_force: wp.array2d[wp.vec3],
+):
+    """Zero the contact-force rows (all slots) of the flagged worlds."""
+    w, s = wp.tid()
+    if flagged[w]:
+        slot_force[w, s] = wp.vec3(0.0)

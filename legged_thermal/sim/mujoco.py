@@ -27,6 +27,8 @@ import torch
 
 from legged_thermal.sim.config import SimConfig
 from legged_thermal.sim.contacts import ContactFlags
+from legged_thermal.sim.mujoco_model import body_id, build_model, check_joints, contact_slots
+from legged_thermal.sim.nonfinite import MujocoNonfiniteGuard
 from legged_thermal.sim.robot import (
     CALF_NAMES,
     CONTACT_SLOTS,
@@ -34,9 +36,6 @@ from legged_thermal.sim.robot import (
     FOOT_NAMES,
     FOOT_OFFSET,
     JOINT_NAMES,
-    THIGH_NAMES,
-    TRUNK_CAPSULE,
-    a1_mjcf_path,
     default_joint_pos,
 )
 from legged_thermal.sim.terrain import GroundQueries, HeightfieldTerrain, make_ground
@@ -55,7 +54,7 @@ def _rows(x: torch.Tensor, ids: np.ndarray, width: int) -> np.ndarray:
     return x.detach().cpu().double().numpy().reshape(-1, width)[ids]
 
 
-class MujocoA1Sim(GroundQueries, ContactFlags):
+class MujocoA1Sim(MujocoNonfiniteGuard, GroundQueries, ContactFlags):
     """N A1 robots in MuJoCo (C), stepped with the project's PD law; a
     :class:`legged_thermal.sim.backend.SimBackend`.
 
@@ -86,43 +85,31 @@ class MujocoA1Sim(GroundQueries, ContactFlags):
         at the origin of its own MuJoCo world)."""
         self._origins = self.env_origins.double().numpy()
 
-        spec = mujoco.MjSpec.from_file(str(a1_mjcf_path()))
-        self._add_ground(spec)
-        spec.option.timestep = cfg.sim_dt
-        spec.option.gravity = [0.0, 0.0, cfg.gravity]
-        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-        spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
-        spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
-        spec.option.iterations = cfg.solver_iterations
-        spec.option.ls_iterations = cfg.ls_iterations
-        template = spec.compile()
+        template = build_model(cfg, self.terrain)
         self.models = [template] + [copy.deepcopy(template) for _ in range(n - 1)]
         """One ``MjModel`` per robot."""
         self.datas = [mujoco.MjData(m) for m in self.models]
         """One ``MjData`` per robot."""
         m = template
 
-        def body_id(name: str) -> int:
-            return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
-
-        def geom_id(name: str) -> int:
-            return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
-
+        check_joints(m, cfg.robot)
         self.body_names = [m.body(i).name for i in range(1, m.nbody)]
-        self._trunk = body_id("trunk")
-        self._calves = np.array([body_id(name) for name in CALF_NAMES])
+        self._trunk = body_id(m, "trunk")
+        self._calves = np.array([body_id(m, name) for name in CALF_NAMES])
         assert (m.body_rootid[self._calves] == self._trunk).all()
-        self._geom_slot = np.full(m.ngeom, -1, dtype=np.int64)
-        for slot, name in enumerate([*FOOT_NAMES, "trunk", *THIGH_NAMES]):
-            self._geom_slot[geom_id(name)] = slot
+        self._geom_slot = contact_slots(m)
         self._colliders = np.flatnonzero(self._geom_slot >= 0)
+        self._ground = m.geom_bodyid == 0
+        """(ngeom,) bool: the ground's geoms (those of the world body)."""
         self.joint_limits = torch.as_tensor(m.jnt_range[1:], dtype=torch.float32)
         """(12, 2) joint position limits [rad]: lower, upper."""
         self._nominal = (float(m.body_mass[self._trunk]), m.body_ipos[self._trunk].copy())
         self._nominal_inertia = m.body_inertia[self._trunk].copy()
         self._foot_offset = np.array(FOOT_OFFSET)
         self._pyramid_rows = np.arange(4)
-        self._pyramid3 = bool((m.geom_condim == 3).all())  # every contact: 4 pyramid rows (fast path)
+        robot_geoms = m.geom_bodyid > 0
+        # Fast path: every contact has 4 pyramid rows and is with the ground (no robot geom accepts another).
+        self._pyramid3 = bool((m.geom_condim == 3).all() and (m.geom_conaffinity[robot_geoms] == 0).all())
 
         # Views into each MjData (they alias MuJoCo's buffers for the data's lifetime).
         self._q_views = [d.qpos[7:] for d in self.datas]
@@ -187,38 +174,11 @@ class MujocoA1Sim(GroundQueries, ContactFlags):
         self.contact_overflow = torch.from_numpy(self._overflow)
         """(N,) int32: 1 where MuJoCo warned of a full contact or constraint buffer during the last step."""
         self._warning_count = np.zeros(n, dtype=np.int64)
+        self._init_nonfinite_guard()
 
         self.reset_envs(
             torch.ones(n, dtype=torch.bool), self.default_joint_pos.expand(n, -1), torch.zeros(n, 12)
         )
-
-    def _add_ground(self, spec: mujoco.MjSpec) -> None:
-        """The plane z = 0, or the heightfield as Newton's (``newton_model.build_model``) with the plane just
-        below it and the trunk box replaced by the same capsule."""
-        ground = {
-            "contype": 0,
-            "conaffinity": 1,  # robot colliders: contype 1, conaffinity 0
-            "friction": [self.cfg.ground_friction, 0.005, 0.0001],
-        }
-        plane = mujoco.mjtGeom.mjGEOM_PLANE
-        if self.terrain is None:
-            spec.worldbody.add_geom(name="ground", type=plane, size=[0.0, 0.0, 1.0], **ground)
-            return
-        data, low, high = self.terrain.normalised()
-        size = [self.terrain.half_x, self.terrain.half_y, max(high - low, 1e-4), 1e-4]
-        spec.add_hfield(
-            name="terrain", nrow=data.shape[0], ncol=data.shape[1], size=size, userdata=data.ravel()
-        )
-        hfield = mujoco.mjtGeom.mjGEOM_HFIELD
-        spec.worldbody.add_geom(
-            name="terrain", type=hfield, hfieldname="terrain", pos=[0.0, 0.0, low], **ground
-        )
-        below = [0.0, 0.0, self.terrain.plane_height]
-        spec.worldbody.add_geom(name="ground", type=plane, size=[0.0, 0.0, 1.0], pos=below, **ground)
-        trunk = spec.geom("trunk")
-        trunk.type = mujoco.mjtGeom.mjGEOM_CAPSULE
-        trunk.size = [*TRUNK_CAPSULE, 0.0]
-        trunk.quat = [np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0]  # capsule axis z -> trunk x
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -275,6 +235,7 @@ class MujocoA1Sim(GroundQueries, ContactFlags):
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
         self._read_state(slice(None))
+        self._put_back_nonfinite_robots(tau_sq)
 
     def _check_overflow(self) -> None:
         """Flag the robots whose MuJoCo warned of a full contact or constraint buffer since the last step."""
@@ -321,7 +282,7 @@ class MujocoA1Sim(GroundQueries, ContactFlags):
         for c in range(d.ncon):
             contact = d.contact[c]
             slots = self._geom_slot[contact.geom]
-            if (slots < 0).all():
+            if (slots < 0).all() or not self._ground[contact.geom].any():  # none of ours, or link on link
                 continue
             mujoco.mj_contactForce(m, d, c, wrench)
             force_w = contact.frame.reshape(3, 3).T @ wrench[:3]  # acts on geom[1]

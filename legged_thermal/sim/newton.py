@@ -29,6 +29,7 @@ from legged_thermal.sim.contacts import ContactFlags
 from legged_thermal.sim.joint_params import NewtonJointParams
 from legged_thermal.sim.newton_hooks import NewtonHooks
 from legged_thermal.sim.newton_model import build_model, capacity_overflow_mask, contact_slots, make_solver
+from legged_thermal.sim.nonfinite import NewtonNonfiniteGuard
 from legged_thermal.sim.robot import (
     CONTACT_SLOTS,
     DELAY_SLOTS,
@@ -43,7 +44,7 @@ from legged_thermal.sim.rotations import quat_rotate
 from legged_thermal.sim.terrain import GroundQueries, HeightfieldTerrain, make_ground
 
 
-class A1Sim(NewtonHooks, GroundQueries, ContactFlags):
+class A1Sim(NewtonHooks, NewtonNonfiniteGuard, GroundQueries, ContactFlags):
     """``num_envs`` A1 robots, each in its own Newton world, stepped together; a
     :class:`legged_thermal.sim.backend.SimBackend`.
 
@@ -121,6 +122,7 @@ class A1Sim(NewtonHooks, GroundQueries, ContactFlags):
         self._init_buffers(record_substeps)
         self._init_views()
         self._init_contact_slots()
+        self._init_nonfinite_guard()
 
         # --- initial state, warm-up (kernel compilation, lazy solver buffers), graph capture ----
         all_envs = torch.ones(n, dtype=torch.bool, device=self.device)
@@ -329,7 +331,9 @@ class A1Sim(NewtonHooks, GroundQueries, ContactFlags):
                 outputs=[self.state_0.joint_q, self.state_0.body_q],
                 device=dev,
             )
+        self._put_back_nonfinite_worlds()
         self._update_derived(contacts=True)
+        self._clear_nonfinite_contact_forces()
 
     def _update_derived(self, *, contacts: bool) -> None:
         wp, k, n, dev = self._wp, self._kernels, self.num_envs, self._wp_device

@@ -38,9 +38,22 @@ TRUNK_CAPSULE = (0.05, 0.075)
 its 0.08 x 0.114 m cross-section."""
 
 
+ROBOT_MODELS = ("a1", "a1_menagerie")
+"""The A1 descriptions of ``SimConfig.robot``, each ``resources/robots/<name>/a1.xml``: ``a1``, the project's
+(both backends; training), and ``a1_menagerie``, MuJoCo Menagerie's, authored outside the project (plain
+MuJoCo only: the sim-to-sim check; its README lists how it is loaded)."""
+
+
+def robot_mjcf_path(robot: str) -> Path:
+    """Path of the MJCF of ``robot``, one of :data:`ROBOT_MODELS`."""
+    if robot not in ROBOT_MODELS:
+        raise ValueError(f"unknown robot model {robot!r}; expected one of {', '.join(ROBOT_MODELS)}")
+    return resource_path("robots", robot, "a1.xml")
+
+
 def a1_mjcf_path() -> Path:
-    """Path of the packaged A1 MJCF."""
-    return resource_path("robots", "a1", "a1.xml")
+    """Path of the packaged A1 MJCF (the project's)."""
+    return robot_mjcf_path("a1")
 
 
 def default_joint_pos() -> torch.Tensor:

@@ -63,6 +63,7 @@ class HeightfieldTerrain:
     periodic."""
 
     _device_heights: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    """``heights`` as a torch tensor on each device :meth:`height_at` was asked about (a cache)."""
 
     @property
     def half_x(self) -> float:
@@ -82,8 +83,8 @@ class HeightfieldTerrain:
     def normalised(self) -> tuple[np.ndarray, float, float]:
         """(heights scaled to [0, 1] (float32), lowest height [m], highest height [m]): MuJoCo's storage.
 
-        Both backends hand the simulator these exact values (MuJoCo and Newton renormalise them to
-        themselves), so their grounds are the same to the float.
+        Both backends hand their simulator these values (which MuJoCo's and Newton's own normalisation
+        leaves as they are), so that the two grounds are the same to the float.
         """
         low, high = float(self.heights.min()), float(self.heights.max())
         span = max(high - low, 1e-9)

@@ -15,7 +15,6 @@ topic names come from the telemetry modules, and a test checks that the shipped 
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 
 from foxglove import layouts as fl
 
+from legged_thermal.cli import ArgumentParser, non_negative_int, run_main
 from legged_thermal.sim.robot import JOINT_NAMES
 from legged_thermal.telemetry.scene import SCENE_CHANNEL, TERRAIN_TOPIC
 from legged_thermal.telemetry.schemas import TF_TOPIC, env_topic
@@ -137,14 +137,16 @@ def main(argv: list[str] | None = None) -> int:
     """Write the layout file; returns the exit code."""
     from legged_thermal.resources import resource_path
 
-    parser = argparse.ArgumentParser(description="Write the Foxglove layout of legged_thermal's telemetry.")
+    parser = ArgumentParser(description="Write the Foxglove layout of legged_thermal's telemetry.")
     parser.add_argument(
         "--out",
         type=Path,
         default=resource_path("foxglove", "a1_thermal_layout.json"),
         help="file to write (default: the shipped one)",
     )
-    parser.add_argument("--env", type=int, default=0, help="env id whose topics the layout shows")
+    parser.add_argument(
+        "--env", type=non_negative_int, default=0, help="env id whose topics the layout shows"
+    )
     args = parser.parse_args(argv)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(foxglove_layout(args.env), indent=2) + "\n")
@@ -153,4 +155,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_main(main))

@@ -52,6 +52,7 @@ from mcap.records import Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from legged_thermal.errors import InputError
 from legged_thermal.registry import closest
 
 SCALARS_SCHEMA_NAME = "legged_thermal.Scalars"
@@ -69,7 +70,7 @@ METADATA_NAME = "legged_thermal"
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
-class McapReadError(ValueError):
+class McapReadError(InputError):
     """An MCAP file that cannot be read: truncated, corrupt or not MCAP at all."""
 
 
@@ -77,7 +78,7 @@ class NotMcapFileError(McapReadError):
     """A file that is not MCAP (wrong magic bytes), e.g. a PNG or a text file."""
 
 
-class TopicNotFoundError(KeyError):
+class TopicNotFoundError(InputError, KeyError):
     """A topic that a file or a writer does not have; the message lists the topics that exist."""
 
     def __str__(self) -> str:  # KeyError would print the message with quotes around it

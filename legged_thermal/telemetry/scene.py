@@ -370,7 +370,7 @@ class RobotScene:
 
     def terrain_update(self) -> fm.SceneUpdate:
         """The ground: a plane at z = 0, or the heightfield over a plane just below it."""
-        ground = 0.0 if self.terrain is None else float(self.terrain.heights.min()) - 0.005
+        ground = 0.0 if self.terrain is None else self.terrain.plane_height
         # The plane's top is 2 mm below the ground so that Foxglove's grid at z = 0 stays visible.
         thickness = 0.01
         plane = fm.CubePrimitive(

@@ -1,0 +1,102 @@
+"""What every entry point shares (train.py, play.py, each ``python -m legged_thermal.*`` tool): argument
+types with a bound, a parser whose usage errors take one line, and the answer to bad input.
+
+Bad input gets one line on stderr, ``<prog>: error: <the value given and what was expected>``, and exit
+status 2, never a traceback: a flag out of range (:class:`ArgumentParser` with the types below), a config
+value (:class:`~legged_thermal.config.ConfigError`), a missing, corrupt or unfitting file
+(:class:`~legged_thermal.errors.InputError`, ``FileNotFoundError``; :func:`run_main`). Light to import.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NoReturn
+
+from legged_thermal.errors import InputError
+
+EXIT_BAD_INPUT = 2
+"""Exit status of an entry point given bad input (argparse's own)."""
+
+BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (InputError, FileNotFoundError)
+"""The exceptions :func:`run_main` answers with one line: errors in what the user gave."""
+
+
+def prog_name() -> str:
+    """How the running entry point was started, e.g. ``train.py`` or ``python -m legged_thermal.bench``."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if spec is not None and spec.name:
+        return f"python -m {spec.name.removesuffix('.__main__')}"
+    return Path(sys.argv[0]).name
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser named after :func:`prog_name`, whose usage errors are one line (exit status 2)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("prog", prog_name())
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``<prog>: error: <message> (see --help)`` on stderr and exit with status 2."""
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _number(text: str, kind: type, check: Callable[[float], bool], expected: str) -> Any:
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if not (math.isfinite(value) and check(value)):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (env counts, iterations, steps)."""
+    return _number(text, int, lambda v: v >= 1, "an integer >= 1")
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    return _number(text, int, lambda v: v >= 0, "an integer >= 0")
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (durations, temperatures' time constants)."""
+    return _number(text, float, lambda v: v > 0.0, "a number > 0")
+
+
+def non_negative_float(text: str) -> float:
+    """An argparse type: a finite number >= 0 (a payload, a start time)."""
+    return _number(text, float, lambda v: v >= 0.0, "a number >= 0")
+
+
+def finite_float(text: str) -> float:
+    """An argparse type: a finite number (argparse's ``float`` takes ``nan`` and ``inf``)."""
+    return _number(text, float, lambda v: True, "a finite number")
+
+
+def one_line(error: BaseException) -> str:
+    """An error's message on one line (its lines joined with ``; ``)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return "; ".join(lines) or type(error).__name__
+
+
+def run_main(main: Callable[[], Any]) -> int:
+    """Run an entry point's ``main()`` and return its exit status: its own (an int), else 0; for bad input
+    (:data:`BAD_INPUT_ERRORS`) print one line on stderr and return 2."""
+    try:
+        code = main()
+    except BAD_INPUT_ERRORS as error:
+        print(f"{prog_name()}: error: {one_line(error)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return code if isinstance(code, int) else 0
+
+
+def warn(message: str) -> None:
+    """``<prog>: warning: <message>`` on stderr: something skipped that the user should know of."""
+    print(f"{prog_name()}: warning: {message}", file=sys.stderr)

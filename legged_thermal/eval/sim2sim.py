@@ -1,0 +1,90 @@
+"""Sim-to-sim: an exported policy on an A1 model authored outside this project (the paper's Gazebo check).
+
+The endurance scenario (:mod:`legged_thermal.eval.endurance`: 3 kg payload, 1 m/s, overheat protection,
+the project's thermal network) in plain MuJoCo on MuJoCo Menagerie's ``unitree_a1``
+(``resources/robots/a1_menagerie/``): its collision shapes, soft condim-6 feet, self-collision, passive
+joint model (damping 1-2 N m s/rad, friction loss 0.2 N m) and solver options (elliptic cone, impratio
+100, Euler), loaded as its README says (:func:`legged_thermal.sim.mujoco_model.build_model`).
+
+The robot is driven by ``policy.json`` alone, as a user with only the export would drive it:
+
+- the controller, from its entries (:func:`controller_overrides`): the PD gains, torque limit, physics
+  step and control period, and ``joint_pos = default_joint_pos + action_scale * action``;
+- the observations are the env's, and must be what ``policy.json`` describes: joint names and order,
+  default pose, layout, offsets, scales and history (checked on loading; a difference is an error);
+- the model's joints are matched to ``policy.json``'s ``joint_names`` by name (``FR_hip_joint`` is
+  ``FR_hip``), contacts to feet, trunk and thighs by body.
+
+    python -m legged_thermal.eval.sim2sim --policy a1_thermal --minutes 30 --json
+
+The last line of ``--json`` output is one JSON object: the endurance result
+(:func:`legged_thermal.eval.endurance.evaluate`) and ``model``, the robot model it ran on.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from legged_thermal.eval.scenario import POLICY_HELP
+
+ROBOT = "a1_menagerie"
+"""The independent model (``SimConfig.robot``)."""
+
+
+def controller_overrides(spec: dict[str, Any]) -> list[str]:
+    """Task config overrides that set the controller from a ``policy.json`` spec.
+
+    Args:
+        spec: The spec of :func:`legged_thermal.learning.export.read_policy_spec`.
+
+    Returns:
+        ``--set`` strings: PD gains, torque limit, physics step, substeps per control period, action
+        scale and clip.
+    """
+    decimation = round(spec["control_period_s"] / spec["sim_dt_s"])
+    return [
+        f"sim.kp={spec['kp']!r}",
+        f"sim.kd={spec['kd']!r}",
+        f"sim.torque_limit={spec['torque_limit_Nm']!r}",
+        f"sim.sim_dt={spec['sim_dt_s']!r}",
+        f"sim.decimation={decimation}",
+        f"env.action_scale={spec['action_scale']!r}",
+        f"env.action_clip={spec['action_clip']!r}",
+    ]
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    from legged_thermal.cli import ArgumentParser, positive_float, positive_int
+
+    p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", help=POLICY_HELP)
+    p.add_argument("--minutes", type=positive_float, default=30.0, help="simulated minutes (default 30)")
+    p.add_argument("--num-envs", type=positive_int, default=16, help="robots (default 16)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from legged_thermal.eval.endurance import evaluate, print_result
+    from legged_thermal.eval.scenario import Scenario, policy_path
+    from legged_thermal.interrupts import interrupt_on_sigterm
+    from legged_thermal.learning.export import read_policy_spec
+    from legged_thermal.resources import resource_path
+    from legged_thermal.sim.robot import robot_mjcf_path
+
+    source, spec = read_policy_spec(policy_path(args.policy))
+    interrupt_on_sigterm()
+    scenario = Scenario(minutes=args.minutes, num_envs=args.num_envs, backend="mujoco", robot=ROBOT)
+    result = evaluate(source, scenario, "cpu", extra=controller_overrides(spec))
+    mjcf = robot_mjcf_path(ROBOT)
+    result["model"] = {"robot": ROBOT, "mjcf": str(mjcf.relative_to(resource_path()))}
+    print_result(result, as_json=args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    from legged_thermal.cli import run_main
+
+    raise SystemExit(run_main(main))
