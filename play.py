@@ -16,6 +16,7 @@ import sys
 
 from legged_thermal.cli import (
     ArgumentParser,
+    device_name,
     finite_float,
     non_negative_float,
     positive_float,
@@ -40,7 +41,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "CPU, newton otherwise",
     )
     parser.add_argument("--num-envs", type=positive_int, default=1, help="envs to simulate (default 1)")
-    parser.add_argument("--device", help="cuda or cpu (default: cuda when present)")
+    parser.add_argument("--device", type=device_name, help="cuda or cpu (default: cuda when present)")
     parser.add_argument(
         "--seconds", type=positive_float, default=60.0, help="simulated time [s] (default 60)"
     )
@@ -80,11 +81,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if args.task and args.task not in TASKS:
         parser.error(TASKS.unknown_message(args.task))
     try:
-        args.command = tuple(float(v) for v in args.command.split(","))
-        if len(args.command) != 3 or not all(map(math.isfinite, args.command)):
+        command = tuple(float(v) for v in args.command.split(","))
+        if len(command) != 3 or not all(map(math.isfinite, command)):
             raise ValueError
     except ValueError:
-        parser.error(f"--command {args.command!r}: expected three numbers vx,vy,yaw_rate")
+        parser.error(f"--command {args.command!r}: expected three finite numbers vx,vy,yaw_rate")
+    args.command = command
     if args.live is not None:
         host, _, port = args.live.rpartition(":")
         if not host or not port.isdigit() or int(port) > 65535:

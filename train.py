@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from legged_thermal.cli import ArgumentParser, positive_int, run_main
+from legged_thermal.cli import ArgumentParser, device_name, positive_int, run_main
 from legged_thermal.envs.tasks import TASKS, preset_names
 from legged_thermal.sim import BACKENDS
 
@@ -23,7 +23,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--max-iterations", type=positive_int, help="PPO iterations of this run (total, on resume)"
     )
-    parser.add_argument("--device", help="cuda, cuda:N or cpu (default: cuda when present, else cpu)")
+    parser.add_argument(
+        "--device", type=device_name, help="cuda, cuda:N or cpu (default: cuda when present, else cpu)"
+    )
     parser.add_argument(
         "--backend",
         choices=BACKENDS,

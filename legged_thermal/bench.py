@@ -15,7 +15,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from legged_thermal.cli import ArgumentParser, finite_float, non_negative_int, positive_int, run_main
+from legged_thermal.cli import (
+    ArgumentParser,
+    device_name,
+    finite_float,
+    non_negative_int,
+    positive_int,
+    run_main,
+)
 from legged_thermal.device import default_device
 
 
@@ -281,7 +288,9 @@ MODES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="python -m legged_thermal.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--mode", choices=sorted(MODES), default="physics", help="what to measure")
-    parser.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda when present, else cpu)")
+    parser.add_argument(
+        "--device", type=device_name, help="cpu, cuda or cuda:N (default: cuda when present, else cpu)"
+    )
     parser.add_argument("--num-envs", type=positive_int, default=4096)
     parser.add_argument("--steps", type=positive_int, default=500, help="timed control steps")
     parser.add_argument(

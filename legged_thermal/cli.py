@@ -80,10 +80,28 @@ def finite_float(text: str) -> float:
     return _number(text, float, lambda v: True, "a finite number")
 
 
+def device_name(text: str) -> str:
+    """An argparse type: ``cpu``, ``cuda`` or ``cuda:N`` of a CUDA device this machine has (torch is
+    imported only when the flag is given)."""
+    kind, _, index = text.partition(":")
+    if text != "cpu" and (kind != "cuda" or (index and not index.isdigit())):
+        raise argparse.ArgumentTypeError(f"expected cpu, cuda or cuda:N, got {text!r}")
+    if kind == "cuda":
+        import torch
+
+        count = torch.cuda.device_count()
+        if count <= (int(index) if index else 0):
+            raise argparse.ArgumentTypeError(f"{text!r}: this machine has {count} CUDA devices; expected cpu")
+    return text
+
+
 def one_line(error: BaseException) -> str:
-    """An error's message on one line (its lines joined with ``; ``)."""
-    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
-    return "; ".join(lines) or type(error).__name__
+    """An error's message on one line: its lines joined with ``; `` (a space after a colon)."""
+    text = ""
+    for line in (line.strip() for line in str(error).splitlines()):
+        if line:
+            text += (" " if text.endswith(":") else "; " if text else "") + line
+    return text or type(error).__name__
 
 
 def run_main(main: Callable[[], Any]) -> int:

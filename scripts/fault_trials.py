@@ -223,3 +223,92 @@ def kill_trials(log_root: Path, trials: int, seed: int = 0) -> list[KillOutcome]
         )
         for i in range(trials)
     ]
+
+
+INJECTIONS = {
+    "NaN joint speed": ("qvel", 6, "joint_vel", float("nan")),
+    "inf trunk position": ("qpos", 0, "base_pos", float("inf")),
+}
+"""What a non-finite trial puts in one world: (plain MuJoCo's ``MjData`` field and index, Newton's state
+view, value); the index and the view's column 0 are the first joint speed and the trunk's x."""
+
+
+def poison(sim: Any, env_id: int, what: str = "both") -> None:
+    """A blow-up in world ``env_id`` of either backend: a NaN joint speed and/or an inf trunk position
+    (``what``: a key of :data:`INJECTIONS` or ``both``)."""
+    for kind in list(INJECTIONS) if what == "both" else [what]:
+        field, index, view, value = INJECTIONS[kind]
+        if hasattr(sim, "datas"):  # plain MuJoCo: its MjData holds the state (the tensors are copies)
+            getattr(sim.datas[env_id], field)[index] = value
+        else:  # Newton: the tensors are views of the state
+            getattr(sim, view)[env_id, 0] = value
+
+
+STATE = ("joint_pos", "joint_vel", "base_pos", "base_quat", "base_lin_vel_b", "torque_rms", "body_pos_w")
+"""Simulator state compared between twin envs."""
+
+
+@dataclass
+class NonfiniteOutcome:
+    """What one injection into one world of a running env found after the next step."""
+
+    backend: str
+    injected: str
+    finite: bool
+    """Every observation (policy, critic, the HIO target) and reward of the step is finite."""
+    restarted: bool
+    """The world ended its episode as a time-out with reward 0, flagged, and starts a new one."""
+    others_untouched: bool
+    """Every never-injected world is bit-identical to a twin env's that took the same actions."""
+
+    @property
+    def ok(self) -> bool:
+        return self.finite and self.restarted and self.others_untouched
+
+
+def nonfinite_trials(backend: str, trials: int, seed: int = 0, num_envs: int = 8) -> list[NonfiniteOutcome]:
+    """Inject a non-finite value into a different world every other step of an a1_thermal env (the
+    injections in turn) and compare with a twin env; ``trials`` < ``num_envs``."""
+    import torch
+
+    from legged_thermal.config import build
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+    from legged_thermal.envs.config import TaskConfig
+    from legged_thermal.envs.tasks import TASKS
+
+    cfg = build(TaskConfig, TASKS.get("a1_thermal").files(), [f"env.num_envs={num_envs}"])
+    env, twin = (A1ThermalEnv(cfg, device="cpu", backend=backend) for _ in range(2))
+    generator = torch.Generator().manual_seed(seed)
+    worlds = torch.randperm(num_envs, generator=generator)[:trials].tolist()
+    kinds = [*INJECTIONS, "both"]
+    injected = torch.zeros(num_envs, dtype=torch.bool)
+    outcomes = []
+    for step in range(2 * trials):
+        actions = torch.randn(num_envs, 12, generator=generator)
+        world, kind = (worlds[step // 2], kinds[step // 2 % len(kinds)]) if step % 2 else (None, "")
+        if world is not None:
+            poison(env.sim, world, kind)
+            injected[world] = True
+        obs, rewards, dones, extras = env.step(actions)
+        twin_obs, _, _, _ = twin.step(actions)
+        if world is None:
+            continue
+        values = (obs["policy"], obs["critic"], extras["critic_pre_reset"], rewards)
+        flagged = torch.zeros(num_envs, dtype=torch.bool)
+        flagged[world] = True
+        others = ~injected
+        same = [
+            torch.equal(getattr(env.sim, name)[others], getattr(twin.sim, name)[others]) for name in STATE
+        ]
+        outcomes.append(
+            NonfiniteOutcome(
+                backend=backend,
+                injected=kind,
+                finite=all(bool(v.isfinite().all()) for v in values),
+                restarted=torch.equal(extras["nonfinite"], flagged)
+                and bool(dones[world] and extras["time_outs"][world] and rewards[world] == 0.0)
+                and int(env.episode_length_buf[world]) == 0,
+                others_untouched=torch.equal(obs["policy"][others], twin_obs["policy"][others]) and all(same),
+            )
+        )
+    return outcomes

@@ -4,11 +4,15 @@ simulator world's state made non-finite, and an entry point's exit status."""
 from __future__ import annotations
 
 import functools
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))  # fault trials, bad-input table
+import fault_trials
 
 
 @functools.cache
@@ -55,35 +59,25 @@ def read_scenes() -> Callable[[Path, str], list[tuple[float, Any]]]:
     return _read_scenes
 
 
-def _poison_world(sim: Any, env_id: int) -> None:
-    """A blow-up in world ``env_id`` of either backend: a NaN joint speed and an inf trunk position."""
-    if hasattr(sim, "datas"):  # plain MuJoCo: its MjData holds the state (the tensors are copies)
-        sim.datas[env_id].qvel[6] = float("nan")
-        sim.datas[env_id].qpos[0] = float("inf")
-    else:  # Newton: the tensors are views of the state
-        sim.joint_vel[env_id, 0] = float("nan")
-        sim.base_pos[env_id, 0] = float("inf")
-
-
 @pytest.fixture
 def poison_world() -> Callable[[Any, int], None]:
     """``poison_world(sim, env_id)``: put a NaN in a joint speed and an inf in the trunk position of one
-    world of a simulator (either backend), as a solver blow-up would."""
-    return _poison_world
+    world of a simulator (either backend), as a solver blow-up would (``scripts/fault_trials.py``)."""
+    return fault_trials.poison
 
 
-def _exit_status(main: Callable[[list[str]], Any], args: list[str]) -> int:
-    """The exit status of entry point ``main`` run on ``args`` as its ``__main__`` runs it
-    (:func:`legged_thermal.cli.run_main`), a usage error's included."""
+def _exit_status(main: Callable[[list[str]], Any], argv: list[str]) -> int:
+    """The exit status of an entry point's ``main(argv)`` as its command line answers it: argparse's exit,
+    or :func:`legged_thermal.cli.run_main`'s (2 for bad input, with its one line on stderr)."""
     from legged_thermal.cli import run_main
 
     try:
-        return run_main(lambda: main(args))
-    except SystemExit as exit_:
-        return int(exit_.code)
+        return run_main(lambda: main(argv))
+    except SystemExit as error:
+        return error.code if isinstance(error.code, int) else 1
 
 
 @pytest.fixture
 def exit_status() -> Callable[[Callable[[list[str]], Any], list[str]], int]:
-    """``exit_status(main, args)``: the exit status of a command's ``main`` on ``args`` (2: bad input)."""
+    """``exit_status(main, argv)``: the exit status of an entry point's ``main`` for ``argv``."""
     return _exit_status

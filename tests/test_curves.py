@@ -66,3 +66,23 @@ def test_a_run_folder_joins_the_segments_of_resumed_commands_by_iteration(tmp_pa
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="without train"):
         load_run(tmp_path / "empty")
+
+
+def test_a_killed_command_s_truncated_segment_gives_what_it_logged(tmp_path: Path) -> None:
+    """A command killed hard leaves its train.mcap without an end: in a run folder its iterations before
+    the damage are plotted with a warning; the same file given alone is an error."""
+    from legged_thermal.telemetry.mcap_log import McapReadError
+
+    run = tmp_path / "killed"
+    killed = write_run(run / "train.mcap", 50, thermal=False)
+    write_run(run / "train_2026-12-16_21-00-00.mcap", 3, thermal=False, start=50)
+    data = killed.read_bytes()
+    killed.write_bytes(data[: len(data) // 2])
+    with pytest.warns(UserWarning, match=r"train\.mcap is truncated"):
+        scalars = load_run(run)
+    logged = scalars["t"][scalars["t"] < 50]
+    assert len(logged) > 0
+    np.testing.assert_allclose(logged, np.arange(len(logged)), atol=1e-9)  # the iterations before the cut
+    np.testing.assert_allclose(scalars["t"][-3:], [50.0, 51.0, 52.0])
+    with pytest.raises(McapReadError, match="truncated"):
+        load_run(killed)

@@ -102,6 +102,10 @@ def test_protection_ends_the_run(exported_policy: Path, capsys: pytest.CaptureFi
     assert result["tripped"] == 2
     assert result["minutes_to_protection"] == pytest.approx(0.02 / 60.0, abs=1e-3)
     assert result["walking_minutes_mean"] == 0.0
+    # No robot walked a step: statistics without samples are null, never a made-up 0
+    assert result["samples"] == 0 and result["nonfinite_resets"] == 0
+    assert result["vx_mean"] is None and result["vx_error_mean"] is None and result["pitch_mean_rad"] is None
+    assert set(result["torque_rms_Nm"].values()) == {None}
 
 
 def test_play_writes_mcap_and_plots(exported_policy: Path, tmp_path: Path, read_scenes) -> None:

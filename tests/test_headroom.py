@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from legged_thermal.errors import InputError
 from legged_thermal.eval.headroom import main as headroom_main
 from legged_thermal.eval.headroom import torque_headroom
 from legged_thermal.thermal import ThermalNetwork, load_thermal_params
@@ -76,5 +77,8 @@ def test_cli_reads_an_endurance_result_and_rejects_a_truncated_one(
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert report["all_motors"] == torque_headroom(params, result["torque_rms_Nm"], **SCENARIO)["all_motors"]
     path.write_text(json.dumps(result)[:40])
-    with pytest.raises(SystemExit, match=r"endurance\.json: expected an endurance result"):
+    with pytest.raises(InputError, match=r"endurance\.json: expected an endurance result"):
+        headroom_main([str(path)])
+    path.write_text(json.dumps(result | {"torque_rms_Nm": dict.fromkeys(result["torque_rms_Nm"])}))
+    with pytest.raises(InputError, match=r"torque_rms_Nm are null"):  # a run too short for statistics
         headroom_main([str(path)])

@@ -26,6 +26,7 @@ import torch
 
 from legged_thermal.cli import (
     ArgumentParser,
+    device_name,
     finite_float,
     non_negative_float,
     positive_float,
@@ -148,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ambient", type=finite_float, default=25.0)
     p.add_argument("--init-temp", type=finite_float, default=35.0)
     p.add_argument("--num-envs", type=positive_int, default=16)
-    p.add_argument("--device", help="cuda or cpu (default: cuda when present)")
+    p.add_argument("--device", type=device_name, help="cuda or cpu (default: cuda when present)")
     p.add_argument("--write", action="store_true", help="record the result in the thermal parameter file")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     args = p.parse_args(argv)

@@ -17,6 +17,7 @@ run that shared it included.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,7 +26,7 @@ import numpy as np
 from legged_thermal.cli import ArgumentParser, run_main
 from legged_thermal.errors import InputError
 from legged_thermal.eval.plots import file_labels
-from legged_thermal.telemetry.mcap_log import load_arrays
+from legged_thermal.telemetry.mcap_log import McapReadError, NotMcapFileError, load_arrays
 
 TOPIC = "/train/scalars"
 """The channel ``train.py`` writes every iteration's scalars to."""
@@ -51,15 +52,18 @@ def wall_minutes(scalars: dict[str, np.ndarray]) -> float:
 def load_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """The scalars of one run: a ``train.mcap``, or a run folder's segments joined by iteration.
 
-    A quantity that one segment of a folder did not log (a setting changed on resume) is NaN there.
+    A quantity that one segment of a folder did not log (a setting changed on resume) is NaN there. A
+    truncated segment of a folder (the log of a command that was killed) gives the iterations logged
+    before the damage, with a warning naming it; a truncated file given alone is an error.
 
     Raises:
         FileNotFoundError: If a folder holds no ``train*.mcap``.
+        McapReadError: If the file is truncated or not MCAP (a folder's segment: if not MCAP).
     """
     path = Path(path)
     if not path.is_dir():
         return load_arrays(path, TOPIC)
-    segments = [load_arrays(file, TOPIC) for file in path.glob("train*.mcap")]
+    segments = [_segment(file) for file in path.glob("train*.mcap")]
     if not segments:
         raise FileNotFoundError(f"{path} is a folder without train*.mcap files (expected a run folder)")
     segments.sort(key=lambda segment: segment["t"][0])  # by iteration, whatever the file names say
@@ -68,6 +72,17 @@ def load_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
         key: np.concatenate([segment.get(key, np.full(len(segment["t"]), np.nan)) for segment in segments])
         for key in sorted(keys)
     }
+
+
+def _segment(path: Path) -> dict[str, np.ndarray]:
+    """The scalars of one ``train*.mcap`` of a run folder, as much of it as is readable."""
+    try:
+        return load_arrays(path, TOPIC)
+    except NotMcapFileError:
+        raise
+    except McapReadError as error:
+        warnings.warn(f"{error}; the curves show the iterations before the damage", stacklevel=3)
+        return load_arrays(path, TOPIC, allow_truncated=True)
 
 
 def plot_curves(

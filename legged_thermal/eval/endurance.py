@@ -26,6 +26,7 @@ from legged_thermal.eval.scenario import POLICY_HELP, TERRAINS, Scenario, defaul
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from legged_thermal.cli import (
         ArgumentParser,
+        device_name,
         finite_float,
         non_negative_float,
         positive_float,
@@ -48,7 +49,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--t-protect", type=finite_float, help="protection temperature [C] (default: the policy's T_max)"
     )
     p.add_argument("--num-envs", type=positive_int, default=16, help="robots (default 16)")
-    p.add_argument("--device", help="cuda or cpu (default: cuda when present)")
+    p.add_argument("--device", type=device_name, help="cuda or cpu (default: cuda when present)")
     p.add_argument(
         "--backend",
         choices=BACKENDS,

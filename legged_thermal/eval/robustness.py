@@ -183,6 +183,7 @@ def run_condition(
 ) -> dict[str, Any]:
     """The table row of ``condition`` (arguments as :func:`condition_env`). An error while building or
     running the condition becomes the row's ``error``, with null statistics."""
+    from legged_thermal.cli import one_line
     from legged_thermal.eval.scenario import run
 
     row: dict[str, Any] = {"condition": condition.name, "description": condition.description}
@@ -197,7 +198,7 @@ def run_condition(
         result = run(env, policy, scenario, t_protect=float(spec["t_max_C"]), progress=False, perturb=perturb)
     except Exception as error:  # any failure of one condition is reported in its row, the others run
         wall = round(time.perf_counter() - start, 1)
-        error_text = f"{type(error).__name__}: {error}"
+        error_text = f"{type(error).__name__}: {one_line(error)}"
         return {**row, "num_envs": base.num_envs, **stats, "error": error_text, "wall_s": wall}
     peaks = result["max_temperature_C"]
     hottest = max(peaks, key=peaks.get)

@@ -43,16 +43,20 @@ def policy_path(arg: str | None) -> Path:
     """The ``policy.pt`` that a ``--policy`` argument names (see :data:`POLICY_HELP`).
 
     Raises:
-        InputError: ``arg`` is a name (no ``/``, no ``.pt``) but not a shipped policy's.
+        InputError: ``arg`` is a name (no ``/``, no ``.pt``) but no shipped policy's.
     """
     from legged_thermal.errors import InputError
-    from legged_thermal.resources import SHIPPED_POLICIES, default_policy, shipped_policy
+    from legged_thermal.resources import default_policy, resource_path, shipped_policy
 
     if arg is None:
         return default_policy()
     if "/" not in arg and not arg.endswith(".pt"):
-        if arg not in SHIPPED_POLICIES:
-            raise InputError(f"--policy {arg!r}: expected {POLICY_HELP}")
+        if not shipped_policy(arg).is_file():
+            names = sorted(p.parent.name for p in resource_path("policies").glob("*/policy.pt"))
+            raise InputError(
+                f"--policy {arg!r}: no shipped policy of that name; expected one of {', '.join(names)} or "
+                "the path of an exported policy.pt (with its policy.json beside it)"
+            )
         return shipped_policy(arg)
     return Path(arg)
 
