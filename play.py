@@ -1,11 +1,12 @@
 """Replay a policy headless and record MCAP telemetry: ``python play.py`` plays the shipped policy.
 
 With no arguments: the shipped thermal-aware policy (resources/policies/a1_thermal/) walks for 60 s of
-simulated time at 1 m/s with a 3 kg payload; the MCAP file and a temperature plot are written under
-logs/play/ (open the MCAP in Foxglove with resources/foxglove/a1_thermal_layout.json). ``--live`` also
-serves the telemetry to the Foxglove app while the policy walks; ``--video out.mp4`` films the run.
-Arguments are parsed before anything heavy is imported. The work is done by
-:func:`legged_thermal.play.main`.
+simulated time at 1 m/s with a 3 kg payload; the MCAP file and the plots (the paper's figures 5-9;
+``--no-plots``: none) are written under logs/play/ (open the MCAP in Foxglove with
+resources/foxglove/a1_thermal_layout.json). On a terminal a progress bar shows the simulated time, the
+speed and the hottest motor (``--quiet``: none). ``--live`` also serves the telemetry to the Foxglove app
+while the policy walks; ``--video out.mp4`` films the run. Arguments are parsed before anything heavy is
+imported. The work is done by :func:`legged_thermal.play.main`.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from legged_thermal.cli import (
 )
 from legged_thermal.envs.tasks import TASKS
 from legged_thermal.eval.scenario import POLICY_HELP, TERRAINS
+from legged_thermal.progress import add_quiet_argument
 from legged_thermal.sim import BACKENDS
 
 
@@ -75,6 +77,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="render env 0 into an mp4 file, each motor's link coloured by its temperature (needs an "
         "OpenGL context for MuJoCo, e.g. MUJOCO_GL=egl, and pip install -e '.[video]')",
     )
+    parser.add_argument(
+        "--no-plots", action="store_true", help="skip the figures written after the run (a few seconds)"
+    )
+    add_quiet_argument(parser)
     args = parser.parse_args(argv)
     if args.checkpoint and not args.task:
         parser.error("--checkpoint needs --task (the task the checkpoint was trained on)")

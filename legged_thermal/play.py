@@ -41,13 +41,13 @@ def main(args: argparse.Namespace) -> int:
             print(f"play.py: {error}", file=sys.stderr)
             return 2
     from legged_thermal.device import default_device
-    from legged_thermal.eval.plots import make_plots
     from legged_thermal.eval.scenario import (
         load_checkpoint_for_eval,
         load_policy_for_eval,
         open_telemetry,
         run,
     )
+    from legged_thermal.progress import SimProgress
     from legged_thermal.resources import resource_path
 
     device = "cpu" if args.backend == "mujoco" else (args.device or default_device())
@@ -113,21 +113,24 @@ def main(args: argparse.Namespace) -> int:
                 payload_kg=args.payload,
             )
             loggers.append(stack.enter_context(video))
-        result = run(
-            env,
-            policy,
-            scenario,
-            t_protect=float(spec["t_max_C"]),
-            telemetry=_StepLoggers(loggers),
-            progress=False,
-        )
+        with SimProgress(args.seconds, desc="play", enabled=False if args.quiet else None) as bar:
+            result = run(
+                env,
+                policy,
+                scenario,
+                t_protect=float(spec["t_max_C"]),
+                telemetry=_StepLoggers(loggers),
+                progress=bar,
+            )
     layout = resource_path("foxglove", "a1_thermal_layout.json")
     print(f"telemetry: {mcap} (open it in Foxglove with the layout {layout})")
     if args.video:
         print(f"video: {args.video} ({video.frame_count} frames)")
-    plots = make_plots([mcap], mcap.with_suffix(""))
-    for path in plots:
-        print(f"plot: {path}")
+    if not args.no_plots:
+        from legged_thermal.eval.plots import make_plots
+
+        for path in make_plots([mcap], mcap.with_suffix("")):
+            print(f"plot: {path}")
     print(
         json.dumps(
             {k: result[k] for k in ("vx_mean", "vx_error_mean", "max_temperature_C", "falls", "tripped")}

@@ -20,6 +20,11 @@ def shipped_policy(name: str) -> Path:
     return resource_path("policies", name, "policy.pt")
 
 
+def shipped_policy_names() -> list[str]:
+    """The names of the shipped policies there are (folders of ``policies/`` with a ``policy.pt``), sorted."""
+    return sorted(path.parent.name for path in resource_path("policies").glob("*/policy.pt"))
+
+
 def default_policy() -> Path:
     """The first shipped policy of :data:`SHIPPED_POLICIES` that exists (else the first's path)."""
     for name in SHIPPED_POLICIES:

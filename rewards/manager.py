@@ -84,8 +84,8 @@ class RewardManager:
 
     def compute(self, data: StepData) -> torch.Tensor:
         """The total reward (N,) of this step; the weighted terms are kept in ``last_values``."""
-        for i, term in enumerate(self.terms.values()):
-            self._values[i] = term(data)
+        if self.terms:  # one copy into the (terms, N) buffer rather than one per term
+            torch.stack([term(data) for term in self.terms.values()], out=self._values)
         self._values *= self._scale
         self._sums += self._values
         if not self.only_positive:
@@ -96,8 +96,8 @@ class RewardManager:
 
     def step_means(self) -> dict[str, torch.Tensor]:
         """Mean over envs of each weighted term this step, as ``reward/<name>``."""
-        means = self._values.mean(dim=1)
-        return {f"reward/{name}": means[i] for i, name in enumerate(self.names)}
+        means = self._values.mean(dim=1).unbind()  # one operation for all terms, not one each
+        return {f"reward/{name}": mean for name, mean in zip(self.names, means, strict=True)}
 
     def reset(self, env_mask: torch.Tensor, episode_length_s: float) -> dict[str, torch.Tensor]:
         """Zero the sums of the envs in ``env_mask`` (N,) bool and return their means per second of
@@ -110,8 +110,8 @@ class RewardManager:
         self._sums.masked_fill_(env_mask, 0.0)
         for term in self.terms.values():
             term.reset(env_mask)
-        means = self._episode_means / episode_length_s
-        return {f"episode_reward/{name}": means[i] for i, name in enumerate(self.names)}
+        means = (self._episode_means / episode_length_s).unbind()
+        return {f"episode_reward/{name}": mean for name, mean in zip(self.names, means, strict=True)}
 
     def table(self) -> str:
         """A printable table of the active terms and their weights."""

@@ -20,6 +20,8 @@ LEGS = ("FR", "FL", "RR", "RL")
 # Link masses [kg] as published in Menagerie's unitree_a1/a1.xml (commit 1b428b08bb26), <inertial mass=...>.
 MENAGERIE_MASS = {"trunk": 4.713, "hip": 0.696, "thigh": 1.013, "calf": 0.226}
 MENAGERIE_TOTAL_MASS = 4.713 + 4 * (0.696 + 1.013 + 0.226)  # 12.453 kg
+MENAGERIE_KP = 100.0  # [N m/rad] of its <position> servos
+MENAGERIE_DAMPING = [1.0, 2.0, 2.0] * 4  # [N m s/rad]: hip abduction, thigh, calf
 MASS_REL_TOL = 0.01  # vs the project's model (measured: 0, the same URDF values)
 LIMIT_TOL = 1e-6  # [rad] vs the project's joint ranges (measured: 0, both carry Menagerie's 6 digits)
 STAND_HEIGHT_TOL = 0.005  # [m] trunk height after 1 s standing, vs the project's model (measured: 2 mm)
@@ -86,6 +88,15 @@ def test_joints_map_to_the_policy(menagerie: mujoco.MjModel) -> None:
     assert m.actuator_trnid[:, 0].tolist() == list(range(1, 13))
 
 
+def test_the_servos_derivative_term_is_the_joint_damping(menagerie: mujoco.MjModel) -> None:
+    """Menagerie's servos are kp (q_ctrl - q) with no kv term (bias -kp q - kv qd), their damping is the
+    joints' 1-2 N m s/rad: why the README's loader removes that damping with the servos."""
+    m = menagerie
+    np.testing.assert_array_equal(m.actuator_gainprm[:, 0], MENAGERIE_KP)
+    np.testing.assert_array_equal(m.actuator_biasprm[:, :3], [[0.0, -MENAGERIE_KP, 0.0]] * m.nu)
+    np.testing.assert_array_equal(m.dof_damping[6:], MENAGERIE_DAMPING)
+
+
 def test_joint_limits(menagerie: mujoco.MjModel, project: mujoco.MjModel) -> None:
     lower, upper = menagerie.jnt_range[1:].T
     pose = np.array(POLICY["default_joint_pos"])
@@ -107,11 +118,13 @@ def test_feet(menagerie: mujoco.MjModel, project: mujoco.MjModel) -> None:
 
 
 def standing_model(path: str) -> mujoco.MjModel:
-    """The model at ``path`` as the README's loader steps build it: actuators deleted, a ground plane with
-    Menagerie's scene friction added, the file's own ``<option>`` kept."""
+    """The model at ``path`` as the README's loader steps build it: actuators and joint damping deleted, a
+    ground plane with Menagerie's scene friction added, the file's own ``<option>`` kept."""
     spec = mujoco.MjSpec.from_file(path)
     for actuator in list(spec.actuators):
         spec.delete(actuator)
+    for joint in spec.joints:
+        joint.damping = np.zeros_like(joint.damping)
     spec.worldbody.add_geom(
         name="ground",
         type=mujoco.mjtGeom.mjGEOM_PLANE,

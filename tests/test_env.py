@@ -156,6 +156,20 @@ def test_randomisation_samples_in_range_and_reaches_its_target(env) -> None:
     assert torch.allclose(env.thermal.ambient, env.randomisation.last_samples["ambient_temperature"])
 
 
+def test_thermal_terms_reach_the_network(env) -> None:
+    """The thermal terms' samples (startup mode) are the network's factors; every env has its own (A, B),
+    and gamma_T is the nominal network's."""
+    from legged_thermal.thermal import ThermalNetwork
+
+    env.randomisation.apply("startup", env, env.all_envs)
+    samples = env.randomisation.last_samples
+    for factor in ("joule_scale", "driver_power_scale", "capacitance_scale", "ambient_resistance_scale"):
+        assert torch.equal(env.thermal.env_parameters[factor], samples[f"thermal_{factor}"].double()), factor
+    env.step(torch.zeros(NUM_ENVS, 12))
+    assert env.thermal._A_minus_I_T.shape == (NUM_ENVS, 13, 13)
+    assert env.gamma_T == ThermalNetwork(env.thermal.params, 1, "cpu", cbf=env.thermal.cbf).gamma_T
+
+
 @pytest.mark.parametrize("task", TASKS.names())
 def test_every_task_creates_resets_and_steps(task: str) -> None:
     from legged_thermal.envs.a1_thermal import A1ThermalEnv

@@ -56,11 +56,16 @@ def test_endurance_reports_every_key(exported_policy: Path, capsys: pytest.Captu
         "torque_rms_Nm",
         "base_height_mean_m",
         "pitch_mean_rad",
+        "vx_first_5min",
+        "vx_last_5min",
+        "trace",
     ):
         assert key in result, key
     assert len(result["max_temperature_C"]) == 12 and len(result["torque_rms_Nm"]) == 12
     assert result["minutes_to_protection"] is None and result["tripped"] == 0  # 6 s from 35 C
     assert result["scenario"]["terrain"] == "flat"
+    assert result["vx_first_5min"] is None and result["vx_last_5min"] is None  # shorter than 5 minutes
+    assert result["trace"]["walking"] == [2] * 6 and result["scenario"]["joule_scale"] == 1.0
 
 
 def test_endurance_on_rough_ground(exported_policy: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -179,3 +184,105 @@ def test_missing_policy_json_is_a_clear_error(exported_policy: Path, tmp_path: P
     lonely.write_bytes(exported_policy.read_bytes())
     with pytest.raises(FileNotFoundError, match=r"no policy\.json beside it"):
         endurance_main(["--policy", str(lonely), "--minutes", "0.01", "--device", "cpu"])
+
+
+def test_thermal_scalings_give_the_scaled_network() -> None:
+    """Scenario(joule_scale, capacitance_scale, ambient_resistance_scale): the env's network heats as one
+    built from the parameter file with k, the motors' capacities and their resistances to ambient scaled."""
+    import dataclasses
+
+    import torch
+
+    from legged_thermal.eval.scenario import Scenario, make_env
+    from legged_thermal.thermal import ThermalNetwork
+
+    scenario = Scenario(
+        num_envs=2, backend="mujoco", joule_scale=1.5, capacitance_scale=0.8, ambient_resistance_scale=1.2
+    )
+    env = make_env("a1_thermal", scenario, "cpu")
+    params = env.thermal.params
+    motors = set(params.motor_names)
+    edges = tuple(
+        dataclasses.replace(edge, resistance=edge.resistance * 1.2)
+        if {edge.node_a, edge.node_b} & motors and params.boundary_name in (edge.node_a, edge.node_b)
+        else edge
+        for edge in params.edges
+    )
+    capacities = tuple(
+        c * 0.8 if name in motors else c
+        for name, c in zip(params.state_names, params.capacitances, strict=True)
+    )
+    scaled = ThermalNetwork(
+        params.replace(joule_coeff=params.joule_coeff * 1.5, capacitances=capacities, edges=edges), 2, "cpu"
+    )
+    nominal = ThermalNetwork(params, 2, "cpu")
+    tau = torch.full((2, 12), 8.0)
+    for network in (env.thermal, scaled, nominal):
+        network.reset(env.all_envs, torch.full((2,), 35.0), torch.full((2,), 25.0))
+        for _ in range(3000):  # 1 minute
+            network.step(tau, torch.zeros_like(tau))
+    assert torch.allclose(env.thermal.temperature, scaled.temperature, atol=1e-3)
+    assert (env.thermal.motor_temperature > nominal.motor_temperature + 1.0).all()  # it heats faster
+
+
+def test_timeline_windows_and_trace() -> None:
+    """The first and last 5 minutes' mean speed and the per-bin trace of a synthetic 400 s run."""
+    import torch
+
+    from legged_thermal.eval.timeline import Timeline
+
+    timeline = Timeline(20000, 0.02, "cpu")  # 400 s: the windows are steps [0, 15000) and [5000, 20000)
+    assert timeline.bin_steps == 112  # ceil(20000 / 180)
+    walking, counted = torch.tensor([True, False]), torch.tensor([1.0, 0.0], dtype=torch.float64)
+    temperature = torch.tensor([[40.0, 45.0], [70.0, 70.0]])  # robot 1 has stopped: not the hottest
+    for step in range(20000):
+        vx = torch.full((2,), 1.0 if step < 10000 else 0.4, dtype=torch.float64)
+        timeline.add_speed(step, counted, vx)
+        timeline.record(step, walking, temperature + step * 1e-3)
+    summary = timeline.summary()
+    assert summary["vx_first_5min"] == pytest.approx((10000 + 5000 * 0.4) / 15000)
+    assert summary["vx_last_5min"] == pytest.approx((5000 + 10000 * 0.4) / 15000)
+    trace = summary["trace"]
+    assert len(trace["t_min"]) == 179 and trace["t_min"][-1] == pytest.approx(400.0 / 60.0, abs=1e-4)
+    assert trace["vx_mean"][0] == 1.0 and trace["vx_mean"][-1] == pytest.approx(0.4)
+    assert trace["hottest_C"][0] == pytest.approx(45.0 + 111e-3, abs=0.01) and set(trace["walking"]) == {1}
+    short = Timeline(100, 0.02, "cpu").summary()
+    assert short["vx_first_5min"] is None and short["trace"]["vx_mean"] == [None, None]
+
+
+def test_thermal_mismatch_runs_draws_and_replots(
+    exported_policy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], exit_status
+) -> None:
+    from legged_thermal.eval.thermal_mismatch import main as mismatch_main
+
+    figure = tmp_path / "mismatch.png"
+    argv = ["--policy", str(exported_policy), "--minutes", "0.02", "--num-envs", "1", "--device", "cpu"]
+    mismatch_main(
+        [
+            *argv,
+            "--condition",
+            "nominal",
+            "--condition",
+            "joule_scale=1.5,ambient=35",
+            "--out",
+            str(figure),
+            "--json",
+        ]
+    )
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    rows = json.loads(line)["rows"]
+    assert [row["condition"] for row in rows] == ["nominal", "joule_scale=1.5,ambient=35"]
+    assert rows[1]["fields"] == {"joule_scale": 1.5, "ambient": 35.0}
+    assert rows[1]["joule_coeff"] == pytest.approx(1.5 * rows[0]["joule_coeff"], rel=1e-5)
+    assert figure.stat().st_size > 0 and len(rows[0]["trace"]["t_min"]) == 2  # 1.2 s in bins of 1 s
+    saved = tmp_path / "rows.json"
+    saved.write_text(line)
+    replot = tmp_path / "replot.png"
+    assert (
+        exit_status(mismatch_main, ["--replot", str(saved), "--out", str(replot)]) == 0 and replot.is_file()
+    )
+    assert exit_status(mismatch_main, ["--replot", str(figure), "--out", str(replot)]) == 2
+    assert exit_status(mismatch_main, [*argv, "--condition", "joule_scale=0"]) == 2
+    assert exit_status(mismatch_main, [*argv, "--condition", "speed=2"]) == 2
+    assert exit_status(endurance_main, [*argv[:2], "--joule-scale", "-1"]) == 2
+    assert "--joule-scale: expected a number > 0, got '-1'" in capsys.readouterr().err

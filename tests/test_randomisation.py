@@ -1,4 +1,5 @@
-"""The actuator and joint randomisation terms (issue 21) on both simulator backends, on the CPU.
+"""The actuator and joint randomisation terms (issue 21) on both simulator backends, on the CPU, and the
+thermal network's terms (issue 26).
 
 Joint friction, damping and armature are MuJoCo's per-DOF fields of each robot; the PD gain scales act in
 the PD law. Their effects are checked against closed forms on free-floating robots in zero gravity, every
@@ -15,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 
-from legged_thermal.config import build
+from legged_thermal.config import ConfigError, build
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.randomisation import RANDOMISATION_TERMS
 from legged_thermal.envs.tasks import TASKS
@@ -198,3 +199,54 @@ def test_armature_adds_to_the_joint_inertia_on_both_backends() -> None:
         assert np.all(measured[1] < measured[0])  # 4x the armature: slower, the light calves most
         assert np.all(measured[1, 2::3] < 0.5 * measured[0, 2::3])
     assert np.allclose(speeds[0], speeds[1], rtol=1e-3, atol=1e-4)
+
+
+THERMAL_TERMS = {
+    "thermal_joule_scale": ("joule_scale", (0.6, 1.4)),
+    "thermal_capacitance_scale": ("capacitance_scale", (0.75, 1.25)),
+    "thermal_ambient_resistance_scale": ("ambient_resistance_scale", (0.75, 1.25)),
+    "thermal_driver_power_scale": ("driver_power_scale", (0.5, 2.0)),
+}
+"""Each thermal term (issue 26), the network factor it sets and its range in the thermal tasks."""
+
+
+def test_the_tasks_enable_the_thermal_terms_and_the_evaluation_scales_only_what_it_names() -> None:
+    defaults = TaskConfig().randomisation
+    for task in TASKS.names():
+        table = build(TaskConfig, TASKS.get(task).files(), []).randomisation
+        for name, (_, bounds) in THERMAL_TERMS.items():
+            assert (table[name].enabled, table[name].mode, table[name].range) == (True, "startup", bounds)
+            assert not defaults[name].enabled, name
+        assert table["ambient_temperature"].range == (0.0, 40.0)
+    nominal = build(TaskConfig, TASKS.get("a1_thermal").files(), scenario_overrides(Scenario()))
+    assert not any(nominal.randomisation[name].enabled for name in THERMAL_TERMS)
+    scaled = Scenario(joule_scale=1.3, capacitance_scale=0.8)
+    table = build(TaskConfig, TASKS.get("a1_thermal").files(), scenario_overrides(scaled)).randomisation
+    enabled = {name: table[name].range for name in THERMAL_TERMS if table[name].enabled}
+    assert enabled == {"thermal_joule_scale": (1.3, 1.3), "thermal_capacitance_scale": (0.8, 0.8)}
+    assert table["thermal_joule_scale"].mode == "startup"
+
+
+@pytest.mark.parametrize("name", sorted(THERMAL_TERMS))
+def test_a_thermal_term_sets_only_its_factor_of_the_selected_robots(name: str) -> None:
+    from legged_thermal.thermal import ThermalNetwork, load_thermal_params
+
+    network = ThermalNetwork(load_thermal_params(), 3, "cpu")
+    term_class = RANDOMISATION_TERMS.get(name)
+    term = term_class(name, term_class.Params(enabled=True), torch.device("cpu"), seed=0)
+    samples = term(SimpleNamespace(num_envs=3, device=torch.device("cpu"), thermal=network), MASK)
+    parameter, (lo, hi) = THERMAL_TERMS[name]
+    assert samples.shape == (3, 12) and lo <= samples.min() and samples.max() <= hi
+    assert len(samples.unique()) == 36  # per robot and motor
+    for factor, values in network.env_parameters.items():
+        if factor == parameter:  # robots 0 and 2 took their samples, robot 1 keeps the model's motors
+            assert torch.equal(values[MASK], samples[MASK].double()) and torch.all(values[1] == 1.0)
+        else:
+            assert torch.all(values == 1.0), factor
+
+
+def test_thermal_factors_must_be_positive() -> None:
+    override = "randomisation.thermal_joule_scale.range=[0.0, 1.0]"
+    expected = r"thermal_joule_scale\.range: expected factors > 0, got \[0\.0, 1\.0\]"
+    with pytest.raises(ConfigError, match=expected):
+        build(TaskConfig, TASKS.get("a1_thermal").files(), [override])

@@ -24,10 +24,10 @@ from legged_thermal.sim.mujoco import MujocoA1Sim
 from legged_thermal.sim.robot import FOOT_NAMES, THIGH_NAMES
 
 MENAGERIE = resource_path("robots", "a1_menagerie", "a1.xml")
-# Published in Menagerie's unitree_a1/a1.xml (commit 1b428b08bb26): link masses [kg], joint damping
-# [N m s/rad] (hip abduction 1, thigh and calf 2) and friction loss [N m] of every joint.
+# Published in Menagerie's unitree_a1/a1.xml (commit 1b428b08bb26): link masses [kg], armature [kg m^2]
+# and friction loss [N m] of every joint.
 MENAGERIE_MASS = {"trunk": 4.713, "hip": 0.696, "thigh": 1.013, "calf": 0.226}
-MENAGERIE_DAMPING = [1.0, 2.0, 2.0] * 4
+MENAGERIE_ARMATURE = 0.01
 MENAGERIE_FRICTIONLOSS = 0.2
 PAYLOAD = 3.0  # [kg], the endurance scenario's
 
@@ -74,8 +74,10 @@ def test_masses_limits_and_passive_joints_are_menagerie_s(loaded: tuple[Any, Any
     torch.testing.assert_close(
         env.sim.joint_limits, torch.as_tensor(source.jnt_range[1:], dtype=torch.float32)
     )
-    # The project's model has damping 0.01, no friction loss, 9 colliders and pyramidal cones.
-    np.testing.assert_allclose(m.dof_damping[6:], MENAGERIE_DAMPING)
+    # The project's model has damping 0.01, no friction loss, 9 colliders and pyramidal cones. The file's
+    # damping (1-2 N m s/rad) is its servos' derivative term, deleted with them.
+    np.testing.assert_array_equal(m.dof_damping, 0.0)
+    np.testing.assert_allclose(m.dof_armature[6:], MENAGERIE_ARMATURE)
     np.testing.assert_allclose(m.dof_frictionloss[6:], MENAGERIE_FRICTIONLOSS)
     assert m.ngeom == source.ngeom + 1  # the ground added
     assert m.nu == 0  # Menagerie's position servos deleted: the project's PD drives the joints
@@ -106,8 +108,8 @@ def test_the_project_model_keeps_its_slots_and_fast_path() -> None:
 
 @pytest.mark.parametrize("vx", [0.0, 1.0])
 def test_a_shipped_policy_stands_and_walks_for_2_s(vx: float) -> None:
-    """Standing: no robot falls. Walking: the state stays finite (the shipped policies, trained with
-    frictionless joints, fall within 1.5 s at 1 m/s under Menagerie's joint damping of 1-2 N m s/rad)."""
+    """No robot falls and the state stays finite, standing and at 1 m/s (with Menagerie's servo damping of
+    1-2 N m s/rad left on the joints, the shipped policies fell within 1.5 s at 1 m/s)."""
     env, policy, _ = menagerie_env(num_envs=2, vx=vx)
     falls = []
 
@@ -118,9 +120,8 @@ def test_a_shipped_policy_stands_and_walks_for_2_s(vx: float) -> None:
 
     rollout(env, policy, round(2.0 / env.dt), on_step)
     assert len(falls) == 100
-    if vx == 0.0:
-        assert not any(falls)
-        assert (env.sim.base_height > env.cfg.env.terminations.min_base_height).all()
+    assert not any(falls)
+    assert (env.sim.base_height > env.cfg.env.terminations.min_base_height).all()
 
 
 def test_newton_refuses_another_model() -> None:

@@ -284,7 +284,7 @@ def test_ctrl_c_while_a_message_is_added_waits_for_the_message(tmp_path):
     try:
         with pytest.raises(KeyboardInterrupt), McapWriter(path) as writer:
             writer.log_scalars("/x", 0.0, {"v": 0})
-            with mcap_log._sigint_deferred():
+            with mcap_log.sigint_deferred():
                 signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # arrives mid-write: held back
                 completed.append(True)
     finally:
@@ -303,3 +303,55 @@ def test_unclosed_writer_is_finished_at_interpreter_exit(tmp_path):
     )
     subprocess.run([sys.executable, "-c", script], check=True, timeout=60)
     assert [m["v"] for _, m in read_mcap(path)["/x"]] == list(range(5))
+
+
+def test_encode_json_is_to_jsonable_then_json(tmp_path):
+    """The fast path (plain values straight to the C encoder) writes the bytes of the slow one."""
+    import torch
+
+    def slow(message: dict) -> bytes:
+        return json.dumps(mcap_log.to_jsonable(message), separators=(",", ":"), allow_nan=False).encode()
+
+    messages = [
+        {"name": ["a", "b"], "position": np.array([0.1, 0.2], dtype=np.float32), "k": np.int64(3)},
+        {"nested": {"t": torch.tensor([1.5, 2.5]), "flag": np.bool_(True), 7: (1, 2.0)}},
+        {"array_nan": np.array([1.0, np.nan]), "x": 1.0},
+        {"plain_nan": float("nan"), "inf": [float("inf"), 2.0]},  # refused by the C encoder: converted whole
+    ]
+    for message in messages:
+        assert mcap_log.encode_json(message) == slow(message), message
+    assert mcap_log.encode_json({"plain_nan": float("nan")}) == b'{"plain_nan":null}'
+    with pytest.raises(TypeError, match="type object"):
+        mcap_log.encode_json({"bad": object()})
+
+
+def test_consecutive_env_ids_log_their_rows(tmp_path):
+    """env_ids 1, 2 (a slice of the batch, not a gather): each env's channels hold its own row."""
+    path = tmp_path / "slice.mcap"
+    snapshot = random_snapshot(np.random.default_rng(1))
+    with McapWriter(path) as writer:
+        RobotTelemetry(writer, JOINTS, LINKS, [1, 2]).log_step(0.0, snapshot)
+    for env in (1, 2):
+        log = load_robot_log(path, env=env)
+        np.testing.assert_allclose(log["joint_pos"][0], snapshot["joint_pos"][env])
+        np.testing.assert_allclose(log["body_pos_w"][0], snapshot["body_pos_w"][env])
+    with McapWriter(tmp_path / "short.mcap") as writer:
+        telemetry = RobotTelemetry(writer, JOINTS, LINKS, [1, 2, 3])
+        with pytest.raises(ValueError, match=r"has 3 envs but env_ids asks for \[1, 2, 3\]"):
+            telemetry.log_step(0.0, snapshot)
+
+
+def test_ctrl_c_inside_nested_deferrals_waits_for_the_outer_block():
+    """A block inside another (RobotTelemetry's step around each message's) leaves it to the outer one."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    done = []
+    try:
+        with pytest.raises(KeyboardInterrupt), mcap_log.sigint_deferred():
+            with mcap_log.sigint_deferred():
+                signal.getsignal(signal.SIGINT)(signal.SIGINT, None)
+                done.append("inner")
+            done.append("outer")  # the inner block's end raised nothing
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert done == ["inner", "outer"]

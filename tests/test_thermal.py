@@ -16,6 +16,7 @@ import torch
 from legged_thermal.eval.calibrate import write_calibration
 from legged_thermal.thermal.cbf import CBFConfig, cbf_barrier, derive_gamma_T
 from legged_thermal.thermal.network import (
+    ENV_PARAMETERS,
     ThermalNetwork,
     constant_heat,
     discretize_zoh,
@@ -278,6 +279,89 @@ def test_reset_shapes_and_defaults(a1: ThermalParams) -> None:
     out_before = net.dTdt.data_ptr(), net.temperature.data_ptr()
     net.step(torch.zeros(4, 12), torch.zeros(4, 12))
     assert (net.dTdt.data_ptr(), net.temperature.data_ptr()) == out_before  # buffers updated in place
+
+
+# --------------------------------------------------------------------------------------------------
+# per-env parameters
+
+
+def test_per_env_parameters_match_the_rc_closed_form() -> None:
+    """One node, three envs with their own R, C and heat: each follows T_amb + (T0 - T_amb) e^(-t/RC)
+    + P R (1 - e^(-t/RC)) with its own values, exactly (the batched ZOH is exact at any step)."""
+    k, driver, friction, r0, c0 = 0.4, 1.0, 0.2, 2.0, 400.0
+    params = one_node(r0, c0, joule_coeff=k, driver_power=driver, friction_torque=friction)
+    net = ThermalNetwork(params, 3, "cpu", dt=0.5, dtype=F64)
+    joule, drive = torch.tensor([1.0, 1.5, 0.6], dtype=F64), torch.tensor([1.0, 2.0, 0.5], dtype=F64)
+    cap, res = torch.tensor([1.0, 0.75, 1.25], dtype=F64), torch.tensor([1.0, 1.25, 0.8], dtype=F64)
+    net.set_env_parameters(
+        every(3),
+        joule_scale=joule[:, None],
+        driver_power_scale=drive[:, None],
+        capacitance_scale=cap[:, None],
+        ambient_resistance_scale=res[:, None],
+    )
+    t0, ambient = torch.tensor([35.0, 50.0, 20.0], dtype=F64), torch.tensor([25.0, 10.0, 40.0], dtype=F64)
+    net.reset(every(3), t0, ambient)
+    tau, speed = torch.tensor([[10.0], [6.0], [12.0]], dtype=F64), torch.full((3, 1), 3.0, dtype=F64)
+    power = k * joule * tau[:, 0] ** 2 + driver * drive + friction * 3.0
+    R, C = r0 * res, c0 * cap
+    t_inf = ambient + power * R
+    for step in range(1, 401):
+        temperature, dTdt = net.step(tau, speed)
+        if step % 100 == 0:
+            decay = torch.exp(-step * 0.5 / (R * C))
+            expected = ambient + (t0 - ambient) * decay + power * R * (1.0 - decay)
+            assert torch.allclose(temperature[:, 0], expected, atol=1e-9, rtol=0.0)
+            assert torch.allclose(dTdt[:, 0], (t_inf - expected) / (R * C), atol=1e-12, rtol=0.0)
+    steady = net.steady_state(tau, speed, ambient)
+    assert torch.allclose(steady[:, 0], t_inf, atol=1e-9, rtol=0.0)
+
+
+def test_per_env_path_with_the_nominal_parameters_equals_the_shared_one(a1: ThermalParams) -> None:
+    """Factors of 1 give every env the file's network: the batched path reproduces the shared one (float64
+    to rounding, float32 to its own rounding over 2000 steps), and gamma_T stays the file's network's."""
+    generator = torch.Generator().manual_seed(3)
+    motors = 35.0 + 10.0 * torch.rand(3, 12, generator=generator)
+    ambient = torch.tensor([10.0, 25.0, 35.0])
+    inputs = [
+        (10.0 * torch.rand(3, 12, generator=generator), torch.rand(3, 12, generator=generator))
+        for _ in range(2000)
+    ]
+    for dtype, atol in ((F64, 1e-9), (torch.float32, 1e-4)):
+        shared, per_env = (ThermalNetwork(a1, 3, "cpu", dtype=dtype) for _ in range(2))
+        per_env.set_env_parameters(every(3), joule_scale=torch.ones(3, 12))
+        for net in (shared, per_env):
+            net.reset(every(3), motors, ambient)
+            for tau, speed in inputs:
+                net.step(tau.to(dtype), speed.to(dtype))
+        assert per_env._A_minus_I_T.shape == (3, 13, 13) and shared._A_minus_I_T.shape == (13, 13)
+        assert torch.allclose(per_env.temperature, shared.temperature, atol=atol, rtol=0.0)
+        assert torch.allclose(per_env.dTdt, shared.dTdt, atol=atol * 1e-2, rtol=0.0)
+        assert per_env.gamma_T == shared.gamma_T
+
+
+def test_env_parameters_change_only_the_masked_envs(a1: ThermalParams) -> None:
+    """Joule factor 1.5 for envs 0 and 2: their motors heat faster, env 1 follows the file's network, and
+    only the factor given changes; ``gamma_T`` and ``matrices`` stay the file's."""
+    mask = torch.tensor([True, False, True])
+    net, nominal = ThermalNetwork(a1, 3, "cpu", dtype=F64), ThermalNetwork(a1, 3, "cpu", dtype=F64)
+    gamma, (A, B) = net.gamma_T, net.matrices()
+    net.set_env_parameters(mask, joule_scale=torch.full((3, 12), 1.5))
+    assert net.env_parameters["joule_scale"][:, 0].tolist() == [1.5, 1.0, 1.5]
+    assert all(torch.all(net.env_parameters[name] == 1.0) for name in ENV_PARAMETERS if name != "joule_scale")
+    tau = torch.full((3, 12), 8.0, dtype=F64)
+    for n in (net, nominal):
+        n.reset(every(3), torch.full((3,), 35.0), torch.full((3,), 25.0))
+        for _ in range(500):
+            n.step(tau, torch.zeros_like(tau))
+    assert torch.allclose(net.temperature[1], nominal.temperature[1], atol=1e-9)
+    # Over the first 10 s a motor's temperature rises by about the extra heat over its capacity.
+    extra = 0.5 * a1.joule_coeff * 8.0**2 * 10.0 / 400.0
+    rise = net.motor_temperature[mask] - nominal.motor_temperature[mask]
+    assert torch.allclose(rise, torch.full_like(rise, extra), rtol=0.02)
+    assert net.gamma_T == gamma and all(
+        torch.equal(x, y) for x, y in zip(net.matrices(), (A, B), strict=True)
+    )
 
 
 # --------------------------------------------------------------------------------------------------

@@ -11,6 +11,11 @@ x(k+1) = A x(k) + B u(k), A = expm(F h), B = int_0^h expm(F s) ds G (docs/THERMA
 the paper's eq. 4 writes x(k+1) on both sides, a typo). A and B are computed once in float64 with the
 augmented-matrix exponential and stored on the device in the network's dtype.
 
+Per-env parameters (:meth:`ThermalNetwork.set_env_parameters`, the thermal randomisation terms): factors on
+each motor's Joule coefficient, driver power, heat capacity and resistance to ambient. Once an env has its
+own, every env gets its own (A, B), discretised in one batched matrix exponential when the parameters
+change (not in the step), and the step uses batched products; until then all envs share one (A, B).
+
 Motor heat: Q = joule_coeff * tau_rms^2 + driver_power + friction_torque * |joint speed| [W]; passive
 nodes get their constant power.
 """
@@ -24,17 +29,20 @@ from legged_thermal.masks import assign_rows, rows
 from .cbf import CBFConfig, derive_gamma_T, zero_torque_rate_at_clip_max
 from .params import ThermalParams
 
+ENV_PARAMETERS = ("joule_scale", "driver_power_scale", "capacitance_scale", "ambient_resistance_scale")
+"""The per-env, per-motor factors of :meth:`ThermalNetwork.set_env_parameters` [-], on the parameter file's
+Joule coefficient, driver power, motor heat capacity and motor-to-ambient resistance."""
 
-def state_space_matrices(params: ThermalParams) -> tuple[torch.Tensor, torch.Tensor]:
-    """Continuous-time matrices of the network, in float64 on the CPU.
+
+def conductances(params: ThermalParams) -> tuple[torch.Tensor, torch.Tensor]:
+    """The network's conductances, in float64 on the CPU.
 
     Args:
         params: The network.
 
     Returns:
-        ``(F, G)``: F (n, n) [1/s] and G (n, n + 1), where the first n inputs are node heat [W] (so
-        that column block is diag(1/C) [K/J]) and the last input is the ambient temperature [C]
-        (that column is g_ambient / C [1/s]).
+        ``(L, g)``: the weighted Laplacian L (n, n) [W/K] of the capacitive nodes, the conductance to the
+        boundary included on its diagonal, and each node's conductance to the boundary g (n,) [W/K].
     """
     n = params.num_states
     index = {name: i for i, name in enumerate(params.state_names)}
@@ -51,6 +59,21 @@ def state_space_matrices(params: ThermalParams) -> tuple[torch.Tensor, torch.Ten
                 to_boundary[i] += g
             else:
                 conductance[i, j] -= g
+    return conductance, to_boundary
+
+
+def state_space_matrices(params: ThermalParams) -> tuple[torch.Tensor, torch.Tensor]:
+    """Continuous-time matrices of the network, in float64 on the CPU.
+
+    Args:
+        params: The network.
+
+    Returns:
+        ``(F, G)``: F (n, n) [1/s] and G (n, n + 1), where the first n inputs are node heat [W] (so
+        that column block is diag(1/C) [K/J]) and the last input is the ambient temperature [C]
+        (that column is g_ambient / C [1/s]).
+    """
+    conductance, to_boundary = conductances(params)
     inv_c = 1.0 / torch.tensor(params.capacitances, dtype=torch.float64)
     F = -inv_c[:, None] * conductance
     G = torch.cat([torch.diag(inv_c), (inv_c * to_boundary)[:, None]], dim=1)
@@ -58,22 +81,24 @@ def state_space_matrices(params: ThermalParams) -> tuple[torch.Tensor, torch.Ten
 
 
 def discretize_zoh(F: torch.Tensor, G: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Exact zero-order-hold discretisation via the augmented matrix exponential.
+    """Exact zero-order-hold discretisation via the augmented matrix exponential, batched over leading
+    dimensions.
 
     Args:
-        F: State matrix (n, n) [1/s].
-        G: Input matrix (n, m).
+        F: State matrix (..., n, n) [1/s].
+        G: Input matrix (..., n, m).
         dt: Step h [s].
 
     Returns:
-        ``(A, B)``: A = expm(F h) (n, n) and B = int_0^h expm(F s) ds G (n, m), in F's dtype.
+        ``(A, B)``: A = expm(F h) (..., n, n) and B = int_0^h expm(F s) ds G (..., n, m), in F's dtype
+        and on its device.
     """
-    n, m = G.shape
-    augmented = torch.zeros(n + m, n + m, dtype=F.dtype)
-    augmented[:n, :n] = F * dt
-    augmented[:n, n:] = G * dt
+    n, m = G.shape[-2:]
+    augmented = F.new_zeros(*F.shape[:-2], n + m, n + m)
+    augmented[..., :n, :n] = F * dt
+    augmented[..., :n, n:] = G * dt
     exp = torch.linalg.matrix_exp(augmented)
-    return exp[:n, :n].clone(), exp[:n, n:].clone()
+    return exp[..., :n, :n].clone(), exp[..., :n, n:].clone()
 
 
 def constant_heat(params: ThermalParams) -> torch.Tensor:
@@ -92,11 +117,37 @@ def time_constants(params: ThermalParams) -> torch.Tensor:
     return torch.sort(-1.0 / eigenvalues).values
 
 
+def _affine(out: torch.Tensor, bias: torch.Tensor, x: torch.Tensor, matrix_T: torch.Tensor) -> None:
+    """``out = bias + x @ matrix_T`` in place, rows (N, k): ``matrix_T`` (k, j) and ``bias`` (j,) shared by
+    all envs, or (N, k, j) and (N, j) one per env."""
+    if matrix_T.dim() == 3:
+        torch.baddbmm(bias.unsqueeze(1), x.unsqueeze(1), matrix_T, out=out.unsqueeze(1))
+    else:
+        torch.addmm(bias, x, matrix_T, out=out)
+
+
+def _add_product(out: torch.Tensor, x: torch.Tensor, matrix_T: torch.Tensor) -> None:
+    """``out += x @ matrix_T`` in place (shapes as in :func:`_affine`)."""
+    if matrix_T.dim() == 3:
+        out.unsqueeze(1).baddbmm_(x.unsqueeze(1), matrix_T)
+    else:
+        out.addmm_(x, matrix_T)
+
+
+def _add_scaled(out: torch.Tensor, value: torch.Tensor, vector: torch.Tensor) -> None:
+    """``out += value * vector`` in place: ``value`` (N,), ``vector`` (j,) shared or (N, j) per env."""
+    if vector.dim() == 2:
+        out.addcmul_(value.unsqueeze(1), vector)
+    else:
+        out.addr_(value, vector)
+
+
 class ThermalNetwork:
     """Temperatures of ``num_envs`` thermal networks, advanced one policy step at a time.
 
-    Buffers are allocated once and updated in place (``step`` does no host sync and no allocation), so
-    the step can be captured in a CUDA graph. The tensors returned by ``step`` are these buffers: clone
+    Buffers are allocated once and updated in place (``step`` does no host sync and no allocation, but for
+    the first step after :meth:`set_env_parameters`, which discretises the envs' networks), so the step
+    can be captured in a CUDA graph. The tensors returned by ``step`` are these buffers: clone
     them to keep a value past the next step.
 
     Attributes:
@@ -108,6 +159,8 @@ class ThermalNetwork:
         ambient: Ambient temperature per env (N,) [C], a view of ``temperature[:, -1]``.
         dTdt: Motor temperature derivative after the last step or reset (N, M) [K/s].
         cbf: T_max, the barrier's clip band and the eq. 8 reference condition of ``gamma_T``.
+        env_parameters: Each env's factors on the file's motor parameters by name (:data:`ENV_PARAMETERS`),
+            (N, M) [-] float64; empty until :meth:`set_env_parameters` is first called.
     """
 
     def __init__(
@@ -146,29 +199,18 @@ class ThermalNetwork:
         A, B = discretize_zoh(F, G, self.dt)
         q_const = constant_heat(params)
         self._A64, self._B64 = A, B
+        # gamma_T stays the nominal network's under per-env parameters: the barrier's reference is the
+        # model, the same for every env, not what each env's motors happen to be.
         self._gamma_rate = zero_torque_rate_at_clip_max(A, B, self.dt, m, q_const, cbf)
         try:
             self._gamma_T: float | ValueError = derive_gamma_T(self._gamma_rate, cbf)
         except ValueError as error:  # a network that does not cool: only gamma_T is undefined
             self._gamma_T = error
-        steady = -torch.linalg.solve(F, G)  # x_ss = steady @ u
-
-        def dev(t: torch.Tensor) -> torch.Tensor:
-            return t.to(device=self.device, dtype=dtype).contiguous()
-
-        # x(k+1) = x + (A - I) x + B_m q + B_c + b_amb T_amb; (A - I) keeps float32 precision near I.
-        self._A_minus_I_T = dev((A - torch.eye(n, dtype=torch.float64)).T)
-        self._B_motor_T = dev(B[:, :m].T)
-        self._B_const = dev(B[:, :n] @ q_const)
-        self._B_ambient = dev(B[:, n])
-        # dT/dt of the motors: F_m x + q / C_m + g_c + g_amb T_amb.
-        self._F_motor_T = dev(F[:m].T)
-        self._inv_C_motor = dev(G[:m, :m].diagonal())
-        self._G_const = dev(G[:m, :n] @ q_const)
-        self._G_ambient = dev(G[:m, n])
-        self._steady_motor_T = dev(steady[:, :m].T)
-        self._steady_const = dev(steady[:, :n] @ q_const)
-        self._steady_ambient = dev(steady[:, n])
+        self._stale = False
+        """Whether ``env_parameters`` changed since the per-env matrices were computed."""
+        self._joule: float | torch.Tensor = params.joule_coeff
+        self.env_parameters: dict[str, torch.Tensor] = {}
+        self._set_step_matrices(F, G, A, B, q_const)
 
         self.temperature = torch.full((num_envs, n + 1), 25.0, device=self.device, dtype=dtype)
         self.ambient = self.temperature[:, n]
@@ -181,6 +223,91 @@ class ThermalNetwork:
         # the temperature, so plain float32 addition would drift by ~0.01 K over minutes.
         self._compensation = torch.zeros(num_envs, n, device=self.device, dtype=dtype)
         self._update_derivative()  # zero-torque derivative of the initial state
+
+    def _set_step_matrices(
+        self, F: torch.Tensor, G: torch.Tensor, A: torch.Tensor, B: torch.Tensor, q_const: torch.Tensor
+    ) -> None:
+        """The tensors of the step from F, G, A, B (float64, see :func:`discretize_zoh`) and the constant
+        heat ``q_const`` (n,), shared by all envs, or the same with a leading dimension N, one per env."""
+        m, n = self._num_motors, self._num_states
+        steady = -torch.linalg.solve(F, G)  # x_ss = steady @ u
+
+        def dev(t: torch.Tensor) -> torch.Tensor:
+            return t.to(device=self.device, dtype=self.dtype).contiguous()
+
+        def constant(matrix: torch.Tensor) -> torch.Tensor:
+            """``matrix @ q_const``, shared (n,) or per env (N, n)."""
+            return matrix @ q_const if q_const.dim() == 1 else (matrix @ q_const.unsqueeze(-1)).squeeze(-1)
+
+        # x(k+1) = x + (A - I) x + B_m q + B_c + b_amb T_amb; (A - I) keeps float32 precision near I.
+        self._A_minus_I_T = dev((A - torch.eye(n, dtype=A.dtype, device=A.device)).mT)
+        self._B_motor_T = dev(B[..., :m].mT)
+        self._B_const = dev(constant(B[..., :n]))
+        self._B_ambient = dev(B[..., n])
+        # dT/dt of the motors: F_m x + q / C_m + g_c + g_amb T_amb.
+        self._F_motor_T = dev(F[..., :m, :].mT)
+        self._inv_C_motor = dev(G[..., :m, :m].diagonal(dim1=-2, dim2=-1))
+        self._G_const = dev(constant(G[..., :m, :n]))
+        self._G_ambient = dev(G[..., :m, n])
+        self._steady_motor_T = dev(steady[..., :m].mT)
+        self._steady_const = dev(constant(steady[..., :n]))
+        self._steady_ambient = dev(steady[..., n])
+
+    def set_env_parameters(
+        self,
+        env_mask: torch.Tensor,
+        *,
+        joule_scale: torch.Tensor | None = None,
+        driver_power_scale: torch.Tensor | None = None,
+        capacitance_scale: torch.Tensor | None = None,
+        ambient_resistance_scale: torch.Tensor | None = None,
+    ) -> None:
+        """Give the envs in ``env_mask`` their own motor parameters, as factors on the parameter file's.
+
+        Each factor is (N, M) [-] (one per env and motor), or None to keep the current one; only the rows
+        of the envs in the mask are read. From the first call on, every env has its own (A, B) (the envs
+        not yet given factors: the file's parameters, factor 1): they are discretised for all envs in one
+        batched matrix exponential at the next step, reset or steady state, so several calls cost one.
+        ``gamma_T`` and :meth:`matrices` stay the file's network's.
+
+        Args:
+            env_mask: The envs to change (N,), bool.
+            joule_scale: Factor on the Joule coefficient k.
+            driver_power_scale: Factor on the constant driver heat.
+            capacitance_scale: Factor on the motor's heat capacity.
+            ambient_resistance_scale: Factor on the resistance of the motor's edge to the ambient.
+        """
+        if not self.env_parameters:
+            ones = torch.ones(self.num_envs, self._num_motors, device=self.device, dtype=torch.float64)
+            self.env_parameters = {name: ones.clone() for name in ENV_PARAMETERS}
+        given = (joule_scale, driver_power_scale, capacitance_scale, ambient_resistance_scale)
+        for name, factor in zip(ENV_PARAMETERS, given, strict=True):
+            if factor is not None:
+                assign_rows(self.env_parameters[name], env_mask.to(self.device), factor.to(torch.float64))
+        self._stale = True
+
+    def _refresh(self) -> None:
+        """Discretise every env's network from ``env_parameters`` if they changed (batched, float64)."""
+        if not self._stale:
+            return
+        m, num_envs = self._num_motors, self.num_envs
+        factor = self.env_parameters
+        conductance, to_boundary = (t.to(self.device) for t in conductances(self.params))
+        capacitance = torch.tensor(self.params.capacitances, dtype=torch.float64, device=self.device)
+        capacitance = capacitance.repeat(num_envs, 1)
+        capacitance[:, :m] *= factor["capacitance_scale"]
+        env_to_boundary = to_boundary.repeat(num_envs, 1)
+        env_to_boundary[:, :m] /= factor["ambient_resistance_scale"]
+        laplacian = conductance - torch.diag(to_boundary) + torch.diag_embed(env_to_boundary)
+        inv_c = 1.0 / capacitance
+        F = -inv_c.unsqueeze(-1) * laplacian
+        G = torch.cat([torch.diag_embed(inv_c), (inv_c * env_to_boundary).unsqueeze(-1)], dim=-1)
+        q_const = constant_heat(self.params).to(self.device).repeat(num_envs, 1)
+        q_const[:, :m] *= factor["driver_power_scale"]
+        A, B = discretize_zoh(F, G, self.dt)
+        self._set_step_matrices(F, G, A, B, q_const)
+        self._joule = (self.params.joule_coeff * factor["joule_scale"]).to(self.dtype).contiguous()
+        self._stale = False
 
     # ----------------------------------------------------------------------------------------------
 
@@ -246,8 +373,10 @@ class ThermalNetwork:
         mask = env_mask.to(self.device)
         assign_rows(self.temperature, mask, values)
         self._compensation.masked_fill_(rows(mask, self._compensation), 0.0)
-        derivative = torch.addmm(self._G_const, values[:, :n], self._F_motor_T)
-        derivative.addr_(values[:, n], self._G_ambient)
+        self._refresh()
+        derivative = torch.empty_like(self.dTdt)
+        _affine(derivative, self._G_const, values[:, :n], self._F_motor_T)
+        _add_scaled(derivative, values[:, n], self._G_ambient)
         assign_rows(self.dTdt, mask, derivative)
 
     def step(self, tau_rms: torch.Tensor, joint_speed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -262,17 +391,18 @@ class ThermalNetwork:
             continuous derivative (N, M) [K/s] at the new state with this step's input. Both are the
             network's buffers (overwritten by the next step).
         """
+        self._refresh()
         q = self._motor_heat  # motion-dependent motor heat [W]; the driver heat is in the constants
         torch.mul(tau_rms, tau_rms, out=q)
-        q.mul_(self.params.joule_coeff)
+        q.mul_(self._joule)
         torch.abs(joint_speed, out=self._abs_speed)
         q.add_(self._abs_speed, alpha=self.params.friction_torque)
 
         x = self.temperature[:, : self._num_states]
         increment = self._increment
-        torch.addmm(self._B_const, x, self._A_minus_I_T, out=increment)
-        increment.addmm_(q, self._B_motor_T)
-        increment.addr_(self.ambient, self._B_ambient)
+        _affine(increment, self._B_const, x, self._A_minus_I_T)
+        _add_product(increment, q, self._B_motor_T)
+        _add_scaled(increment, self.ambient, self._B_ambient)
         increment.sub_(self._compensation)
         torch.add(x, increment, out=self._sum)
         torch.sub(self._sum, x, out=self._compensation)
@@ -283,10 +413,10 @@ class ThermalNetwork:
 
     def _update_derivative(self, motor_heat: torch.Tensor | None = None) -> None:
         x = self.temperature[:, : self._num_states]
-        torch.addmm(self._G_const, x, self._F_motor_T, out=self.dTdt)
+        _affine(self.dTdt, self._G_const, x, self._F_motor_T)
         if motor_heat is not None:
             self.dTdt.addcmul_(motor_heat, self._inv_C_motor)
-        self.dTdt.addr_(self.ambient, self._G_ambient)
+        _add_scaled(self.dTdt, self.ambient, self._G_ambient)
 
     # ----------------------------------------------------------------------------------------------
 
@@ -303,20 +433,33 @@ class ThermalNetwork:
         """Temperatures reached under a constant input (not a buffer; allocates).
 
         Args:
-            tau_rms: RMS motor torque (..., M) [N m].
-            joint_speed: Joint speed (..., M) [rad/s].
+            tau_rms: RMS motor torque (..., M) [N m]; (N, M) once the envs have their own parameters.
+            joint_speed: Joint speed (..., M) [rad/s], shaped as ``tau_rms``.
             ambient: Ambient temperature (...,) or a number [C].
 
         Returns:
             Node temperatures (..., n + 1) [C], the last entry the ambient.
         """
+        self._refresh()
         tau = torch.as_tensor(tau_rms, device=self.device, dtype=self.dtype)
         speed = torch.as_tensor(joint_speed, device=self.device, dtype=self.dtype)
-        heat = self.params.joule_coeff * tau.square() + self.params.friction_torque * speed.abs()
+        heat = self._joule * tau.square() + self.params.friction_torque * speed.abs()
         amb = torch.as_tensor(ambient, device=self.device, dtype=self.dtype)
         amb = amb.expand(heat.shape[:-1])
-        x = heat @ self._steady_motor_T + self._steady_const + amb[..., None] * self._steady_ambient
+        if self._steady_motor_T.dim() == 3:  # one matrix per env
+            motor_part = (heat.unsqueeze(-2) @ self._steady_motor_T).squeeze(-2)
+        else:
+            motor_part = heat @ self._steady_motor_T
+        x = motor_part + self._steady_const + amb[..., None] * self._steady_ambient
         return torch.cat([x, amb[..., None]], dim=-1)
 
 
-__all__ = ["ThermalNetwork", "constant_heat", "discretize_zoh", "state_space_matrices", "time_constants"]
+__all__ = [
+    "ENV_PARAMETERS",
+    "ThermalNetwork",
+    "conductances",
+    "constant_heat",
+    "discretize_zoh",
+    "state_space_matrices",
+    "time_constants",
+]

@@ -34,17 +34,25 @@ from legged_thermal.cli import (
     run_main,
 )
 from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path, rollout
+from legged_thermal.progress import SimProgress, add_quiet_argument
 
 DEFAULT_GRID = tuple(float(k) for k in np.geomspace(0.1, 4.0, 48))
 """Joule coefficients tried [W/Nm^2]."""
+WARMUP_S = 3.0
+"""Walking before the recorded trace [s]."""
 
 
-def record_trace(env: Any, policy: Any, seconds: float, warmup_s: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """RMS torques and joint speeds (T, N, 12) of ``policy`` walking in ``env``, after ``warmup_s``."""
+def record_trace(
+    env: Any, policy: Any, seconds: float, warmup_s: float, *, progress: SimProgress | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """RMS torques and joint speeds (T, N, 12) of ``policy`` walking in ``env``, after ``warmup_s``;
+    ``progress`` gets the steps."""
     taus, speeds = [], []
     warmup = round(warmup_s / env.dt)
 
     def record(step: int, *_: Any) -> None:
+        if progress is not None:
+            progress.update((step + 1) * env.dt, env)
         if step >= warmup:
             taus.append(env.sim.torque_rms.detach().cpu().clone())
             speeds.append(torch.abs(env.sim.joint_vel).detach().cpu().clone())
@@ -64,6 +72,7 @@ def minutes_to_protection_grid(
     ambient: float,
     t_protect: float,
     dt: float,
+    progress: SimProgress | None = None,
 ) -> np.ndarray:
     """Minutes to the first motor reaching ``t_protect`` per (grid value, env); inf where never.
 
@@ -71,6 +80,7 @@ def minutes_to_protection_grid(
         params: thermal parameters (their Joule coefficient is the reference k_0).
         tau_rms, joint_speed: recorded traces (T, N, 12), repeated cyclically.
         grid: Joule coefficients to try [W/Nm^2].
+        progress: Gets the replayed time.
     """
     from legged_thermal.thermal import ThermalNetwork
 
@@ -87,6 +97,8 @@ def minutes_to_protection_grid(
         temperature, _ = network.step(tau_rms[k].repeat(g, 1) * scale, joint_speed[k].repeat(g, 1))
         hot = (temperature >= t_protect).any(dim=1) & torch.isinf(first)
         first[hot] = (step + 1) * dt / 60.0
+        if progress is not None:
+            progress.update((step + 1) * dt)
         if step % 500 == 0 and not torch.isinf(first).any():
             break
     return first.view(g, n).numpy()
@@ -152,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", type=device_name, help="cuda or cpu (default: cuda when present)")
     p.add_argument("--write", action="store_true", help="record the result in the thermal parameter file")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
+    add_quiet_argument(p)
     args = p.parse_args(argv)
 
     from legged_thermal.device import default_device
@@ -167,20 +180,26 @@ def main(argv: list[str] | None = None) -> int:
         num_envs=args.num_envs,
     )
     env, policy, spec = load_policy_for_eval(policy_path(args.policy), scenario, device)
-    tau, speed = record_trace(env, policy, args.record_seconds, warmup_s=3.0)
     params = env.thermal.params
     t_protect = float(spec["t_max_C"])
-    minutes = minutes_to_protection_grid(
-        params,
-        tau,
-        speed,
-        DEFAULT_GRID,
-        minutes=args.minutes,
-        init_temp=args.init_temp,
-        ambient=args.ambient,
-        t_protect=t_protect,
-        dt=env.dt,
-    )
+    walked_s = WARMUP_S + args.record_seconds
+    enabled = False if args.quiet else None
+    with SimProgress(walked_s + args.minutes * 60.0, desc="calibration", enabled=enabled) as bar:
+        bar.begin("walking")
+        tau, speed = record_trace(env, policy, args.record_seconds, warmup_s=WARMUP_S, progress=bar)
+        bar.begin("thermal replay", offset_s=walked_s)
+        minutes = minutes_to_protection_grid(
+            params,
+            tau,
+            speed,
+            DEFAULT_GRID,
+            minutes=args.minutes,
+            init_temp=args.init_temp,
+            ambient=args.ambient,
+            t_protect=t_protect,
+            dt=env.dt,
+            progress=bar,
+        )
     median = np.median(minutes, axis=1)
     k = interpolate_coefficient(DEFAULT_GRID, median, args.target_minutes)
     names = list(env.sim.joint_names)

@@ -25,7 +25,7 @@ import numpy as np
 
 from legged_thermal.cli import ArgumentParser, run_main
 from legged_thermal.errors import InputError
-from legged_thermal.eval.plots import file_labels
+from legged_thermal.eval.plots import file_labels, save_figure
 from legged_thermal.telemetry.mcap_log import McapReadError, NotMcapFileError, load_arrays
 
 TOPIC = "/train/scalars"
@@ -132,11 +132,7 @@ def plot_curves(
     handles = [Line2D([], [], color=f"C{i}") for i in range(len(runs))]
     fig.legend(handles, legend, loc="upper center", ncol=min(len(runs), 2), frameon=False)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
-    path = Path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return save_figure(fig, out)
 
 
 def main(argv: Sequence[str] | None = None) -> Path:

@@ -20,7 +20,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from legged_thermal.eval.scenario import POLICY_HELP, TERRAINS, Scenario, default_backend, policy_path
+from legged_thermal.eval.scenario import (
+    POLICY_HELP,
+    TERRAINS,
+    THERMAL_SCALES,
+    Scenario,
+    default_backend,
+    policy_path,
+)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -32,6 +39,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         positive_float,
         positive_int,
     )
+    from legged_thermal.progress import add_quiet_argument
     from legged_thermal.sim import BACKENDS
 
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -47,6 +55,25 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument(
         "--t-protect", type=finite_float, help="protection temperature [C] (default: the policy's T_max)"
+    )
+    p.add_argument(
+        "--joule-scale",
+        type=positive_float,
+        default=1.0,
+        help="factor on every motor's Joule coefficient: motors that heat faster (> 1) or slower than the "
+        "model (default 1)",
+    )
+    p.add_argument(
+        "--capacitance-scale",
+        type=positive_float,
+        default=1.0,
+        help="factor on every motor's heat capacity (default 1)",
+    )
+    p.add_argument(
+        "--ambient-resistance-scale",
+        type=positive_float,
+        default=1.0,
+        help="factor on every motor's thermal resistance to the ambient (default 1)",
     )
     p.add_argument("--num-envs", type=positive_int, default=16, help="robots (default 16)")
     p.add_argument("--device", type=device_name, help="cuda or cpu (default: cuda when present)")
@@ -70,6 +97,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="task config override")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
+    add_quiet_argument(p)
     return p.parse_args(argv)
 
 
@@ -81,6 +109,7 @@ def evaluate(
     extra: list[str] = (),  # type: ignore[assignment]
     mcap: str | None = None,
     mcap_every: int = 5,
+    progress: bool | None = False,
 ) -> dict[str, Any]:
     """The endurance result of the exported policy ``source`` in ``scenario`` on ``device``.
 
@@ -91,27 +120,42 @@ def evaluate(
         extra: Further task config overrides (``--set``).
         mcap: Telemetry of env 0 to this MCAP file, or None.
         mcap_every: Log every N-th control step.
+        progress: Show a progress bar (:class:`~legged_thermal.progress.SimProgress`); None: when stderr
+            is a terminal.
 
     Returns:
         The statistics of :func:`legged_thermal.eval.scenario.summarise` and the run's ``wall_s``,
-        ``policy``, ``backend``, ``scenario`` (payload, ambient, initial temperature, terrain, robot) and
-        ``run_info``.
+        ``policy``, ``backend``, ``scenario`` (payload, ambient, initial temperature, terrain, robot, the
+        thermal scalings of :data:`~legged_thermal.eval.scenario.THERMAL_SCALES` and the Joule coefficient
+        ``joule_coeff`` [W/(N m)^2] they give) and ``run_info``.
     """
     from legged_thermal.eval.scenario import load_policy_for_eval, open_telemetry, run
+    from legged_thermal.progress import SimProgress
     from legged_thermal.provenance import run_info
 
     env, policy, spec = load_policy_for_eval(source, scenario, device, extra=extra)
     t_protect = scenario.t_protect if scenario.t_protect is not None else float(spec["t_max_C"])
+    scales = {name: getattr(scenario, name) for name in THERMAL_SCALES}
     print(
         f"endurance: {source} on {device} ({scenario.backend}), {scenario.num_envs} envs, "
         f"{scenario.minutes:g} min, {scenario.payload:g} kg, v_x {scenario.vx:g} m/s, "
-        f"protection at {t_protect:g} C"
+        f"protection at {t_protect:g} C, ambient {scenario.ambient:g} C"
         + (", rough ground" if scenario.terrain == "rough" else "")
         + (f", robot model {scenario.robot}" if scenario.robot != "a1" else "")
+        + "".join(f", {name} {factor:g}" for name, factor in scales.items() if factor != 1.0)
     )
     start = time.perf_counter()
-    with open_telemetry(mcap, env) as telemetry:
-        result = run(env, policy, scenario, t_protect=t_protect, telemetry=telemetry, log_every=mcap_every)
+    bar = SimProgress(scenario.minutes * 60.0, desc="endurance", enabled=progress)
+    with open_telemetry(mcap, env) as telemetry, bar:
+        result = run(
+            env,
+            policy,
+            scenario,
+            t_protect=t_protect,
+            telemetry=telemetry,
+            log_every=mcap_every,
+            progress=bar,
+        )
     result["wall_s"] = round(time.perf_counter() - start, 1)
     result["policy"] = str(source)
     result["backend"] = scenario.backend
@@ -121,6 +165,8 @@ def evaluate(
         "init_temp_C": scenario.init_temp,
         "terrain": scenario.terrain,
         "robot": scenario.robot,
+        **scales,
+        "joule_coeff": round(env.thermal.params.joule_coeff * scenario.joule_scale, 6),
     }
     result["run_info"] = run_info(device, scenario.seed)
     if mcap:
@@ -169,9 +215,18 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         backend=args.backend or default_backend(device),
         terrain=args.terrain,
+        joule_scale=args.joule_scale,
+        capacitance_scale=args.capacitance_scale,
+        ambient_resistance_scale=args.ambient_resistance_scale,
     )
     result = evaluate(
-        policy_path(args.policy), scenario, device, extra=args.set, mcap=args.mcap, mcap_every=args.mcap_every
+        policy_path(args.policy),
+        scenario,
+        device,
+        extra=args.set,
+        mcap=args.mcap,
+        mcap_every=args.mcap_every,
+        progress=False if args.quiet else None,
     )
     print_result(result, as_json=args.json)
     return 0

@@ -414,6 +414,17 @@ def file_labels(paths: Sequence[str | os.PathLike[str]], labels: Sequence[str] |
     return list(labels)
 
 
+def save_figure(fig: object, path: str | os.PathLike[str]) -> Path:
+    """Write the matplotlib figure ``fig`` to the PNG ``path`` (its folder created) and close it."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")  # type: ignore[attr-defined]
+    plt.close(fig)
+    return path
+
+
 def make_plots(
     paths: Sequence[str | os.PathLike[str]],
     out_dir: str | os.PathLike[str],
@@ -443,7 +454,6 @@ def make_plots(
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     if not 1 <= len(paths) <= 2:
         raise InputError(f"give one or two telemetry files, got {len(paths)}")
@@ -462,15 +472,7 @@ def make_plots(
         "fig8_posture": plot_posture(rollouts),
         "fig9_jacobian": plot_jacobians(rollouts, contact_threshold_N),
     }
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, fig in figures.items():
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=120, bbox_inches="tight")
-        plt.close(fig)
-        written.append(path)
-    return written
+    return [save_figure(fig, Path(out_dir) / f"{name}.png") for name, fig in figures.items()]
 
 
 def main(argv: Sequence[str] | None = None) -> list[Path]:

@@ -18,9 +18,9 @@ statistic without samples (no robot walked past the warm-up) is null.
 
     python -m legged_thermal.eval.robustness --policy a1_thermal --json
 
-Progress: a bar (tqdm, when installed) or a line per condition on stderr when it is a terminal. The
-table goes to stdout; with ``--json`` the last line is one JSON object (the rows, the push schedule and
-the run's provenance).
+Progress: a bar over the conditions' simulated time on stderr when it is a terminal
+(:class:`~legged_thermal.progress.SimProgress`; ``--quiet``: none). The table goes to stdout; with
+``--json`` the last line is one JSON object (the rows, the push schedule and the run's provenance).
 """
 
 from __future__ import annotations
@@ -28,14 +28,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from legged_thermal.eval.scenario import POLICY_HELP, Scenario
+
+if TYPE_CHECKING:
+    from legged_thermal.progress import SimProgress
 
 PUSH_START_S = 4.0
 """Time of the first push [s], after the warm-up."""
@@ -179,10 +181,17 @@ def condition_env(
 
 
 def run_condition(
-    condition: Condition, source: Path, spec: dict[str, Any], base: Scenario, device: str
+    condition: Condition,
+    source: Path,
+    spec: dict[str, Any],
+    base: Scenario,
+    device: str,
+    *,
+    progress: SimProgress | None = None,
 ) -> dict[str, Any]:
-    """The table row of ``condition`` (arguments as :func:`condition_env`). An error while building or
-    running the condition becomes the row's ``error``, with null statistics."""
+    """The table row of ``condition`` (arguments as :func:`condition_env`; ``progress`` gets the run's
+    steps). An error while building or running the condition becomes the row's ``error``, with null
+    statistics."""
     from legged_thermal.cli import one_line
     from legged_thermal.eval.scenario import run
 
@@ -195,7 +204,8 @@ def run_condition(
     try:
         env, policy, scenario = condition_env(condition, source, spec, base, device)
         perturb = push_schedule(condition.push_N, env.dt) if condition.push_N else None
-        result = run(env, policy, scenario, t_protect=float(spec["t_max_C"]), progress=False, perturb=perturb)
+        t_protect = float(spec["t_max_C"])
+        result = run(env, policy, scenario, t_protect=t_protect, progress=progress, perturb=perturb)
     except Exception as error:  # any failure of one condition is reported in its row, the others run
         wall = round(time.perf_counter() - start, 1)
         error_text = f"{type(error).__name__}: {one_line(error)}"
@@ -236,34 +246,9 @@ def format_table(rows: Iterable[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def progress(conditions: list[Condition]) -> Iterator[tuple[Condition, Callable[[dict[str, Any]], None]]]:
-    """Each condition with a callback taking its row: a tqdm bar, or a line each, on stderr when it is a
-    terminal; nothing otherwise."""
-    bar = None
-    if sys.stderr.isatty():
-        try:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(conditions), file=sys.stderr, unit="condition")
-        except ImportError:
-            pass
-
-    def report(row: dict[str, Any], k: int) -> None:
-        text = f"{row['condition']}: falls {_falls(row)}" + (" (error)" if row["error"] else "")
-        if bar is not None:
-            bar.set_postfix_str(text)
-            bar.update()
-        elif sys.stderr.isatty():
-            print(f"robustness [{k}/{len(conditions)}] {text}, {row['wall_s']:g} s", file=sys.stderr)
-
-    for k, condition in enumerate(conditions, start=1):
-        yield condition, lambda row, k=k: report(row, k)
-    if bar is not None:
-        bar.close()
-
-
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from legged_thermal.cli import ArgumentParser, positive_float, positive_int
+    from legged_thermal.progress import add_quiet_argument
     from legged_thermal.sim import BACKENDS
 
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -285,6 +270,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
+    add_quiet_argument(p)
     return p.parse_args(argv)
 
 
@@ -294,6 +280,7 @@ def main(argv: list[str] | None = None) -> int:
     from legged_thermal.eval.scenario import default_backend, policy_path
     from legged_thermal.interrupts import interrupt_on_sigterm
     from legged_thermal.learning.export import read_policy_spec
+    from legged_thermal.progress import SimProgress
     from legged_thermal.provenance import run_info
 
     source, spec = read_policy_spec(policy_path(args.policy))
@@ -308,9 +295,11 @@ def main(argv: list[str] | None = None) -> int:
     conditions = [c for c in CONDITIONS if args.condition is None or c.name in args.condition]
     start = time.perf_counter()
     rows = []
-    for condition, report in progress(conditions):
-        rows.append(run_condition(condition, source, spec, base, device))
-        report(rows[-1])
+    total_s = args.seconds * len(conditions)
+    with SimProgress(total_s, desc="robustness", enabled=False if args.quiet else None) as bar:
+        for k, condition in enumerate(conditions):
+            bar.begin(condition.name, offset_s=k * args.seconds)
+            rows.append(run_condition(condition, source, spec, base, device, progress=bar))
     print(f"robustness: {source}, {args.seconds:g} s x {args.num_envs} robots per condition, on {device}")
     print(format_table(rows))
     if args.json:

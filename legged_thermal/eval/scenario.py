@@ -19,11 +19,13 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from legged_thermal.progress import SimProgress
 
 WINDOW_STEPS = 50
 """Forward velocity is averaged over this many control steps (1 s, a few strides) for the tracking error."""
@@ -34,6 +36,13 @@ POLICY_HELP = (
 
 TERRAINS = ("flat", "rough")
 """The grounds of a :class:`Scenario`."""
+THERMAL_SCALES = {
+    "joule_scale": "thermal_joule_scale",
+    "capacitance_scale": "thermal_capacitance_scale",
+    "ambient_resistance_scale": "thermal_ambient_resistance_scale",
+}
+"""The :class:`Scenario` fields that scale the thermal network, and the randomisation term that applies each
+(with the range [F, F] at startup, every robot and motor alike)."""
 
 StepCallback = Callable[[int, Any, Any, dict[str, Any]], bool | None]
 """``on_step(step, obs, dones, extras)`` of :func:`rollout`; True ends the rollout."""
@@ -46,13 +55,13 @@ def policy_path(arg: str | None) -> Path:
         InputError: ``arg`` is a name (no ``/``, no ``.pt``) but no shipped policy's.
     """
     from legged_thermal.errors import InputError
-    from legged_thermal.resources import default_policy, resource_path, shipped_policy
+    from legged_thermal.resources import default_policy, shipped_policy, shipped_policy_names
 
     if arg is None:
         return default_policy()
     if "/" not in arg and not arg.endswith(".pt"):
         if not shipped_policy(arg).is_file():
-            names = sorted(p.parent.name for p in resource_path("policies").glob("*/policy.pt"))
+            names = shipped_policy_names()
             raise InputError(
                 f"--policy {arg!r}: no shipped policy of that name; expected one of {', '.join(names)} or "
                 "the path of an exported policy.pt (with its policy.json beside it)"
@@ -100,10 +109,19 @@ class Scenario:
     robot: str = "a1"
     """The robot's model (``SimConfig.robot``): ``a1``, the project's, or ``a1_menagerie``, MuJoCo Menagerie's
     (plain MuJoCo only: the sim-to-sim check)."""
+    joule_scale: float = 1.0
+    """Factor on every motor's Joule coefficient k [-]: above 1 the motors heat faster than the model."""
+    capacitance_scale: float = 1.0
+    """Factor on every motor's heat capacity [-]."""
+    ambient_resistance_scale: float = 1.0
+    """Factor on every motor's thermal resistance to the ambient [-]."""
 
     def __post_init__(self) -> None:
+        from legged_thermal.config import check_fields
         from legged_thermal.sim.robot import ROBOT_MODELS
 
+        check_fields(self, positive=("minutes", "num_envs"), non_negative=("payload", "warmup_s"))
+        check_fields(self, positive=tuple(THERMAL_SCALES))
         if self.terrain not in TERRAINS:
             raise ValueError(f"Scenario.terrain must be one of {', '.join(TERRAINS)}, got {self.terrain!r}")
         if self.robot not in ROBOT_MODELS:
@@ -138,7 +156,23 @@ def scenario_overrides(scenario: Scenario) -> list[str]:
         f"env.thermal.initial_temperature={scenario.init_temp}",
         f"env.thermal.ambient={scenario.ambient}",
         *[f"randomisation.{name}.enabled=false" for name in RANDOMISATION_TERMS.names()],
+        *thermal_scale_overrides(scenario),
     ]
+
+
+def thermal_scale_overrides(scenario: Scenario) -> list[str]:
+    """Overrides that scale the thermal network as ``scenario`` says (:data:`THERMAL_SCALES`); none for a
+    factor of 1, so that the nominal scenario keeps the network that all envs share."""
+    overrides = []
+    for name, term in THERMAL_SCALES.items():
+        factor = getattr(scenario, name)
+        if factor != 1.0:
+            overrides += [
+                f"randomisation.{term}.enabled=true",
+                f'randomisation.{term}.mode="startup"',
+                f"randomisation.{term}.range=[{factor!r}, {factor!r}]",
+            ]
+    return overrides
 
 
 def make_env(task: str, scenario: Scenario, device: str, *, extra: list[str] = ()) -> Any:  # type: ignore[assignment]
@@ -216,20 +250,22 @@ def open_telemetry(
 
 
 def rollout(env: Any, policy: Callable, steps: int, on_step: StepCallback) -> None:
-    """Step ``policy`` (without autograd) in ``env`` for up to ``steps`` control steps.
+    """Step ``policy`` in ``env`` for up to ``steps`` control steps.
 
     ``on_step(step, obs, dones, extras)`` is called after each with the env's outputs of control step
     ``step`` (0-based); the env holds the state after that step. It ends the rollout by returning True.
+    All of it runs in ``torch.inference_mode`` (as rsl-rl's rollouts do), which cuts torch's overhead per
+    operation, the larger part of a step of a few robots on a CPU; tensors made in the loop are inference
+    tensors, which may be read but not changed in place after it.
     """
     import torch
 
-    obs = env.get_observations()
-    for step in range(steps):
-        with torch.inference_mode():
-            actions = policy(obs["policy"])
-        obs, _, dones, extras = env.step(actions)
-        if on_step(step, obs, dones, extras):
-            return
+    with torch.inference_mode():
+        obs = env.get_observations()
+        for step in range(steps):
+            obs, _, dones, extras = env.step(policy(obs["policy"]))
+            if on_step(step, obs, dones, extras):
+                return
 
 
 class Tally:
@@ -238,6 +274,8 @@ class Tally:
 
     def __init__(self, env: Any, scenario: Scenario, t_protect: float) -> None:
         import torch
+
+        from legged_thermal.eval.timeline import Timeline
 
         n, dev = env.num_envs, env.device
 
@@ -261,6 +299,7 @@ class Tally:
         self.tau_sq = zeros(12)
         self.vx_window = zeros(WINDOW_STEPS)
         """Forward velocity of the last WINDOW_STEPS steps, a ring buffer [m/s]."""
+        self.timeline = Timeline(self.num_steps, env.dt, dev)
 
     def update(self, step: int, dones: Any, time_outs: Any, nonfinite: Any = None) -> Any:
         """Stop the robots that fell, tripped protection or blew up (``nonfinite``, the env's mask of
@@ -289,15 +328,17 @@ class Tally:
         )
         self.vx_window[:, step % WINDOW_STEPS] = env.sim.base_lin_vel_b[:, 0]
         if step >= max(self.warmup_steps, WINDOW_STEPS):
-            self._accumulate(active & ~over)
+            self._accumulate(step, active & ~over)
+        self.timeline.record(step, ~self.stopped, temperature)
         return walking
 
-    def _accumulate(self, mask: Any) -> None:
+    def _accumulate(self, step: int, mask: Any) -> None:
         import torch
 
         sim = self.env.sim
         m = mask.double()
         vx = sim.base_lin_vel_b[:, 0].double()
+        self.timeline.add_speed(step, m, vx)
         g = sim.projected_gravity_b.double()
         vx_cmd = self.scenario.vx
         self.steps += m
@@ -317,37 +358,35 @@ def run(
     t_protect: float,
     telemetry: Any = None,
     log_every: int = 1,
-    progress: bool = True,
+    progress: SimProgress | None = None,
     perturb: Callable[[Any, int], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``policy`` in ``env`` for the scenario, protection at ``t_protect`` [C]; see :func:`summarise`.
 
-    ``telemetry`` (from :func:`open_telemetry`) logs every ``log_every``-th step; ``progress`` prints a
-    line per simulated minute; ``perturb(env, step)``, called after each control step ``step``, may set
-    disturbances for the steps that follow (pushes).
+    ``telemetry`` (from :func:`open_telemetry`) logs every ``log_every``-th step; ``progress`` gets the
+    simulated time, the robots' temperatures and which robots walk after every step;
+    ``perturb(env, step)``, called after each control step ``step``, may set disturbances for the steps
+    that follow (pushes).
     """
     tally = Tally(env, scenario, t_protect)
-    start, next_report = time.perf_counter(), 60.0
+    simulated_s = 0.0
 
     def on_step(step: int, obs: Any, dones: Any, extras: dict[str, Any]) -> bool:
-        nonlocal next_report
+        nonlocal simulated_s
         walking = tally.update(step, dones, extras["time_outs"], extras.get("nonfinite"))
         sim_s = (step + 1) * env.dt
         if telemetry is not None and step % log_every == 0:
             telemetry.log_step(sim_s, env.snapshot())
         if perturb is not None:
             perturb(env, step)
-        if progress and sim_s >= next_report:
-            next_report += 60.0
-            print(
-                f"  {sim_s / 60:5.1f} min  walking {int(walking.sum())}/{env.num_envs}  "
-                f"max T {float(env.thermal.motor_temperature.max()):5.1f} C  "
-                f"wall {time.perf_counter() - start:6.1f} s",
-                flush=True,
-            )
+        simulated_s = sim_s
+        if progress is not None:
+            progress.update(sim_s, env, walking)
         return scenario.stop_when_all_stopped and step % 50 == 0 and bool(tally.stopped.all())
 
     rollout(env, policy, tally.num_steps, on_step)
+    if progress is not None:
+        progress.finish(simulated_s, env, ~tally.stopped)
     return summarise(tally)
 
 
@@ -363,7 +402,8 @@ def summarise(tally: Tally) -> dict[str, Any]:
     ``base_height_mean_m``, ``pitch_mean_rad`` (positive = nose down), ``samples`` (robot-steps behind the
     statistics over the walking time: 0 when no robot walked past the warm-up, and then those are null),
     ``nonfinite_resets`` (robots stopped because their simulation became non-finite and the env restarted
-    them; 0 in a healthy run).
+    them; 0 in a healthy run), and from the :class:`~legged_thermal.eval.timeline.Timeline`
+    ``vx_first_5min``, ``vx_last_5min`` and the ``trace`` of speed and hottest motor over time.
     """
     import torch
 
@@ -405,4 +445,5 @@ def summarise(tally: Tally) -> dict[str, Any]:
         "walking_minutes_mean": round(float(tally.steps.mean()) * env.dt / 60.0, 3),
         "samples": int(samples),
         "nonfinite_resets": int(tally.blown_up.sum()),
+        **tally.timeline.summary(),
     }

@@ -2,9 +2,10 @@
 
 The endurance scenario (:mod:`legged_thermal.eval.endurance`: 3 kg payload, 1 m/s, overheat protection,
 the project's thermal network) in plain MuJoCo on MuJoCo Menagerie's ``unitree_a1``
-(``resources/robots/a1_menagerie/``): its collision shapes, soft condim-6 feet, self-collision, passive
-joint model (damping 1-2 N m s/rad, friction loss 0.2 N m) and solver options (elliptic cone, impratio
-100, Euler), loaded as its README says (:func:`legged_thermal.sim.mujoco_model.build_model`).
+(``resources/robots/a1_menagerie/``): its collision shapes, soft condim-6 feet, self-collision, joint
+friction loss (0.2 N m) and armature, and solver options (elliptic cone, impratio 100, Euler), loaded as
+its README says (:func:`legged_thermal.sim.mujoco_model.build_model`: its position servos and their
+derivative term, the joint damping, replaced by the controller of ``policy.json``).
 
 The robot is driven by ``policy.json`` alone, as a user with only the export would drive it:
 
@@ -56,12 +57,14 @@ def controller_overrides(spec: dict[str, Any]) -> list[str]:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from legged_thermal.cli import ArgumentParser, positive_float, positive_int
+    from legged_thermal.progress import add_quiet_argument
 
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", help=POLICY_HELP)
     p.add_argument("--minutes", type=positive_float, default=30.0, help="simulated minutes (default 30)")
     p.add_argument("--num-envs", type=positive_int, default=16, help="robots (default 16)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
+    add_quiet_argument(p)
     return p.parse_args(argv)
 
 
@@ -77,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     source, spec = read_policy_spec(policy_path(args.policy))
     interrupt_on_sigterm()
     scenario = Scenario(minutes=args.minutes, num_envs=args.num_envs, backend="mujoco", robot=ROBOT)
-    result = evaluate(source, scenario, "cpu", extra=controller_overrides(spec))
+    progress = False if args.quiet else None
+    result = evaluate(source, scenario, "cpu", extra=controller_overrides(spec), progress=progress)
     mjcf = robot_mjcf_path(ROBOT)
     result["model"] = {"robot": ROBOT, "mjcf": str(mjcf.relative_to(resource_path()))}
     print_result(result, as_json=args.json)

@@ -7,7 +7,8 @@ Modules (rsl-rl 5.5.1):
 optimiser.
 - ``models``: :class:`HIOActor`, the rsl-rl actor model that contains the encoder.
 - ``ppo``: :class:`HIOPPO`, PPO that stores the HIO targets and updates the encoder once per mini-batch.
-- ``checkpoint``: atomic saves, loading with clear errors, spec comparison.
+- ``checkpoint``: atomic saves, loading with clear errors (CRCs checked), the newest checkpoint that loads,
+  spec comparison.
 - ``export``: TorchScript/ONNX export with ``policy.json``, and loading with a spec check.
 - ``config``: the frozen training config dataclasses (no torch, no rsl-rl).
 - ``rsl_cfg``: rsl-rl's ``train_cfg`` dict from the config and the env's observation layout.
@@ -30,6 +31,7 @@ _EXPORTS = {
     "CheckpointError": "checkpoint",
     "SpecMismatchError": "checkpoint",
     "latest_checkpoint": "checkpoint",
+    "latest_complete_checkpoint": "checkpoint",
     "load_checkpoint": "checkpoint",
     "save_checkpoint": "checkpoint",
     "export_policy": "export",

@@ -7,11 +7,12 @@ the same capsule in place of the trunk box, so that both backends collide alike.
 
 ``SimConfig.robot = "a1_menagerie"`` loads MuJoCo Menagerie's A1 instead, for the sim-to-sim check, as
 ``resources/robots/a1_menagerie/README.md`` says a loader must: its 12 position servos deleted (the
-project's PD law drives the joints), its joints' damping, armature and friction loss and its ``<option>``
-(elliptic cone, impratio 100, Euler, MuJoCo's solver iterations) kept but for the time step and gravity,
-and its colliders as they are on the heightfield too (the trunk capsule is there for MuJoCo-Warp, which
-this model never meets). :func:`check_joints` and :func:`contact_slots` read either model's structure:
-its joints in the project's order, its colliders' contact slots by body.
+project's PD law drives the joints) and with them its joint damping (their derivative term: the servos
+have no kv), its joints' armature and friction loss and its ``<option>`` (elliptic cone, impratio 100,
+Euler, MuJoCo's solver iterations) kept but for the time step and gravity, and its colliders as they are
+on the heightfield too (the trunk capsule is there for MuJoCo-Warp, which this model never meets).
+:func:`check_joints` and :func:`contact_slots` read either model's structure: its joints in the project's
+order, its colliders' contact slots by body.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ def build_model(cfg: SimConfig, terrain: HeightfieldTerrain | None) -> mujoco.Mj
     if cfg.robot != "a1":
         for actuator in list(spec.actuators):  # servos towards ctrl = 0, on top of the project's torques
             spec.delete(actuator)
+        for joint in spec.joints:  # the servos' derivative term (they have no kv), not the gearbox's
+            joint.damping = np.zeros_like(joint.damping)
         return spec.compile()
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL

@@ -18,7 +18,7 @@ import json
 import time
 from typing import Any, Protocol
 
-from legged_thermal.telemetry.mcap_log import time_ns, to_jsonable
+from legged_thermal.telemetry.mcap_log import encode_json, time_ns
 
 
 class TelemetrySink(Protocol):
@@ -136,8 +136,7 @@ class LiveServer:
 
     def log(self, topic: str, t_s: float, message: dict[str, Any]) -> None:
         """Send one JSON message (arrays and tensors converted as by the MCAP writer)."""
-        data = json.dumps(to_jsonable(message), separators=(",", ":"), allow_nan=False).encode()
-        self.log_encoded(topic, t_s, data)
+        self.log_encoded(topic, t_s, encode_json(message))
 
     def log_encoded(self, topic: str, t_s: float, data: bytes) -> None:
         """Send one encoded message stamped with simulation time ``t_s`` [s]."""

@@ -99,15 +99,23 @@ def _close_open_writers() -> None:
             writer.close()
 
 
+_deferring_sigint = False
+"""Whether the main thread is inside a :func:`sigint_deferred` block that holds back Ctrl-C."""
+
+
 @contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
+def sigint_deferred() -> Iterator[None]:
     """Hold back a Ctrl-C until the block is done, so that an MCAP record is never written in half.
 
     Only acts in the main thread while Python's default SIGINT handler is installed; a custom handler
-    is left alone.
+    is left alone. A block inside another costs nothing (the outer one holds the Ctrl-C back), so that a
+    caller writing many messages at once (:class:`~legged_thermal.telemetry.RobotTelemetry`) swaps the
+    handler once for all of them.
     """
+    global _deferring_sigint
     if (
-        threading.current_thread() is not threading.main_thread()
+        _deferring_sigint
+        or threading.current_thread() is not threading.main_thread()
         or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
     ):
         yield
@@ -119,9 +127,11 @@ def _sigint_deferred() -> Iterator[None]:
         received = True
 
     signal.signal(signal.SIGINT, _remember)
+    _deferring_sigint = True
     try:
         yield
     finally:
+        _deferring_sigint = False
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if received:
         raise KeyboardInterrupt
@@ -162,6 +172,27 @@ def to_jsonable(value: Any) -> Any:
     if callable(getattr(value, "tolist", None)):
         return to_jsonable(value.tolist())
     raise TypeError(f"cannot write a value of type {type(value).__name__} to JSON: {value!r}")
+
+
+def _jsonable_leaf(value: Any) -> Any:
+    """``json.dumps``'s ``default``: what :func:`to_jsonable` makes of a value that JSON cannot take as it is
+    (an array, a tensor, a numpy scalar)."""
+    return to_jsonable(value)
+
+
+def encode_json(message: Any) -> bytes:
+    """``message`` as compact JSON bytes, converted as :func:`to_jsonable` converts it.
+
+    Plain values go straight to the C encoder, which calls :func:`to_jsonable` only for arrays, tensors
+    and numpy scalars; a message that the encoder refuses (a NaN or infinity among its plain floats, a key
+    it cannot take) is converted whole first, which writes NaN as ``null`` or raises the ``TypeError``
+    that names the bad type. Mapping keys must be strings or numbers.
+    """
+    try:
+        text = json.dumps(message, separators=(",", ":"), allow_nan=False, default=_jsonable_leaf)
+    except (ValueError, TypeError):
+        text = json.dumps(to_jsonable(message), separators=(",", ":"), allow_nan=False)
+    return text.encode()
 
 
 def time_ns(t_s: float) -> int:
@@ -248,11 +279,11 @@ class McapWriter:
                 raise ValueError(f"topic '{topic}' is already registered with a different schema")
             return
         if key not in self._schema_ids:
-            with _sigint_deferred():
+            with sigint_deferred():
                 self._schema_ids[key] = self._writer.register_schema(
                     name=schema_name, encoding=schema_encoding, data=key[2]
                 )
-        with _sigint_deferred():
+        with sigint_deferred():
             channel_id = self._writer.register_channel(
                 topic=topic, message_encoding=message_encoding, schema_id=self._schema_ids[key]
             )
@@ -274,8 +305,7 @@ class McapWriter:
         self._channel_id(topic)  # an unknown topic fails before the message is converted
         if self._channels[topic][1][3] != "json":
             raise ValueError(f"topic '{topic}' is not a JSON channel: write it with log_encoded")
-        data = json.dumps(to_jsonable(message), separators=(",", ":"), allow_nan=False).encode()
-        self.log_encoded(topic, t_s, data)
+        self.log_encoded(topic, t_s, encode_json(message))
 
     def log_encoded(self, topic: str, t_s: float, data: bytes) -> None:
         """Write one message encoded by the caller (JSON bytes on a JSON channel); as :meth:`log`."""
@@ -283,7 +313,7 @@ class McapWriter:
         stamp = time_ns(t_s)
         if stamp < 0:
             raise ValueError(f"time must be non-negative, got {t_s} s on topic '{topic}'")
-        with _sigint_deferred():
+        with sigint_deferred():
             self._writer.add_message(
                 channel_id=channel_id,
                 log_time=stamp,
@@ -310,7 +340,7 @@ class McapWriter:
     def flush(self) -> None:
         """Write the chunk in progress and flush the file to the operating system."""
         self._check_open()
-        with _sigint_deferred():
+        with sigint_deferred():
             self._writer.flush()
         self._last_flush = time.monotonic()
 
@@ -321,7 +351,7 @@ class McapWriter:
         self._closed = True
         _OPEN_WRITERS.discard(self)
         try:
-            with _sigint_deferred():
+            with sigint_deferred():
                 self._writer.finish()
         finally:
             self._stream.close()

@@ -39,7 +39,13 @@ import numpy as np
 
 from legged_thermal.registry import closest
 from legged_thermal.sim.robot import FOOT_NAMES
-from legged_thermal.telemetry.mcap_log import TopicNotFoundError, read_mcap, stack_messages, time_ns
+from legged_thermal.telemetry.mcap_log import (
+    TopicNotFoundError,
+    read_mcap,
+    sigint_deferred,
+    stack_messages,
+    time_ns,
+)
 from legged_thermal.telemetry.schemas import FRAME_TRANSFORMS_SCHEMA, ROBOT_TOPICS, TF_TOPIC, env_topic
 
 if TYPE_CHECKING:
@@ -146,7 +152,18 @@ class RobotTelemetry:
         self.link_names = [str(name) for name in link_names]
         self.foot_names = [str(name) for name in foot_names]
         self.env_ids = [int(env_id) for env_id in env_ids]
-        self._sizes = {"J": len(self.joint_names), "F": len(self.foot_names), "B": len(self.link_names)}
+        first, last = self.env_ids[0], self.env_ids[-1]
+        consecutive = self.env_ids == list(range(first, last + 1))
+        self._env_rows = slice(first, last + 1) if consecutive else self.env_ids
+        """Index of the logged rows: a slice (a view, no gather) when the ids are consecutive."""
+        self._env_rows_end = max(self.env_ids) + 1
+        """Envs a snapshot must have at least."""
+        sizes = {"J": len(self.joint_names), "F": len(self.foot_names), "B": len(self.link_names)}
+        self._trailing = {
+            trailing: tuple(sizes.get(dim, int(dim) if dim.isdigit() else 0) for dim in trailing)
+            for trailing in {*SNAPSHOT_KEYS.values(), ()}
+        }
+        """Expected trailing shape of each entry of :data:`SNAPSHOT_KEYS` (and of a reward term)."""
         for env_id in self.env_ids:
             for name, (schema_name, schema) in ROBOT_TOPICS.items():
                 writer.add_channel(env_topic(env_id, name), schema_name, schema)
@@ -170,14 +187,14 @@ class RobotTelemetry:
             raise ValueError(
                 f"snapshot['{key}'] must be an array with a leading env dimension, got {value!r}"
             )
-        if max(self.env_ids) >= shape[0]:
+        if self._env_rows_end > shape[0]:
             raise ValueError(f"snapshot['{key}'] has {shape[0]} envs but env_ids asks for {self.env_ids}")
-        expected = tuple(self._sizes.get(dim, int(dim) if dim.isdigit() else 0) for dim in trailing)
+        expected = self._trailing[trailing]
         if tuple(shape[1:]) != expected:
             raise ValueError(
                 f"snapshot['{key}'] has shape {tuple(shape)}, expected (N, {', '.join(map(str, expected))})"
             )
-        return to_numpy(value[self.env_ids])
+        return to_numpy(value[self._env_rows])
 
     def log_step(self, t_s: float, snapshot: Mapping[str, Any]) -> None:
         """Write one message on every channel for every logged env.
@@ -198,6 +215,10 @@ class RobotTelemetry:
             str(name): self._rows(f"reward_terms/{name}", value, ())
             for name, value in snapshot["reward_terms"].items()
         }
+        with sigint_deferred():  # once for the step's messages rather than once per message
+            self._log_rows(t_s, rows, rewards)
+
+    def _log_rows(self, t_s: float, rows: dict[str, np.ndarray], rewards: dict[str, np.ndarray]) -> None:
         rpy = quat_to_rpy(rows["base_quat_xyzw"])
         stamp = time_ns(t_s)
         transforms: list[dict[str, Any]] = []
