@@ -142,6 +142,7 @@ CASES = [
         ("--policy {tmp}/missing.pt", "missing policy file", "missing.pt"),
         (f"--policy {{tmp}}/other_layout/policy.pt {CPU}", "policy of another layout", "history_length"),
         (f"{CPU} --set env.num_envs=-5", "negative env count (config)", "-5"),
+        ("--joule-scale 0", "zero Joule scale", "'0'"),
     ),
     *_cases(
         "legged_thermal.eval.calibrate",
@@ -203,6 +204,13 @@ CASES = [
         "legged_thermal.eval.robustness",
         ("--seconds -5", "negative duration", "'-5'"),
         ("--num-envs 0", "zero envs", "'0'"),
+    ),
+    *_cases(
+        "legged_thermal.eval.thermal_mismatch",
+        ("--condition joule_scale=0", "zero Joule scale", "0"),
+        ("--condition speed=2", "unknown condition field", "speed"),
+        ("--minutes 0", "zero duration", "'0'"),
+        ("--replot {tmp}/not_json/policy.json", "--replot without --out", "--out"),
     ),
 ]
 """Every bad input tried."""
