@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from legged_thermal.interrupts import sigint_deferred
 from legged_thermal.telemetry import (
     McapReadError,
     McapWriter,
@@ -284,7 +285,7 @@ def test_ctrl_c_while_a_message_is_added_waits_for_the_message(tmp_path):
     try:
         with pytest.raises(KeyboardInterrupt), McapWriter(path) as writer:
             writer.log_scalars("/x", 0.0, {"v": 0})
-            with mcap_log.sigint_deferred():
+            with sigint_deferred():
                 signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # arrives mid-write: held back
                 completed.append(True)
     finally:
@@ -346,8 +347,8 @@ def test_ctrl_c_inside_nested_deferrals_waits_for_the_outer_block():
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     done = []
     try:
-        with pytest.raises(KeyboardInterrupt), mcap_log.sigint_deferred():
-            with mcap_log.sigint_deferred():
+        with pytest.raises(KeyboardInterrupt), sigint_deferred():
+            with sigint_deferred():
                 signal.getsignal(signal.SIGINT)(signal.SIGINT, None)
                 done.append("inner")
             done.append("outer")  # the inner block's end raised nothing

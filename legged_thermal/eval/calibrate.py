@@ -57,7 +57,10 @@ def record_trace(
             taus.append(env.sim.torque_rms.detach().cpu().clone())
             speeds.append(torch.abs(env.sim.joint_vel).detach().cpu().clone())
 
-    rollout(env, policy, warmup + round(seconds / env.dt), record)
+    steps = warmup + round(seconds / env.dt)
+    rollout(env, policy, steps, record)
+    if progress is not None:
+        progress.finish(steps * env.dt, env)
     return torch.stack(taus), torch.stack(speeds)
 
 
@@ -92,15 +95,19 @@ def minutes_to_protection_grid(
     every_env = torch.ones(g * n, dtype=torch.bool)
     network.reset(every_env, torch.full((g * n, 12), init_temp), torch.full((g * n,), ambient))
     first = torch.full((g * n,), math.inf, dtype=torch.float64)
+    replayed_s = 0.0
     for step in range(round(minutes * 60.0 / dt)):
         k = step % steps
         temperature, _ = network.step(tau_rms[k].repeat(g, 1) * scale, joint_speed[k].repeat(g, 1))
         hot = (temperature >= t_protect).any(dim=1) & torch.isinf(first)
         first[hot] = (step + 1) * dt / 60.0
+        replayed_s = (step + 1) * dt
         if progress is not None:
-            progress.update((step + 1) * dt)
+            progress.update(replayed_s)
         if step % 500 == 0 and not torch.isinf(first).any():
             break
+    if progress is not None:
+        progress.finish(replayed_s)
     return first.view(g, n).numpy()
 
 

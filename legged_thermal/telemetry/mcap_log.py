@@ -37,12 +37,10 @@ import contextlib
 import json
 import math
 import os
-import signal
 import struct
-import threading
 import time
 import weakref
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -53,6 +51,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from legged_thermal.errors import InputError
+from legged_thermal.interrupts import sigint_deferred
 from legged_thermal.registry import closest
 
 SCALARS_SCHEMA_NAME = "legged_thermal.Scalars"
@@ -99,44 +98,6 @@ def _close_open_writers() -> None:
             writer.close()
 
 
-_deferring_sigint = False
-"""Whether the main thread is inside a :func:`sigint_deferred` block that holds back Ctrl-C."""
-
-
-@contextlib.contextmanager
-def sigint_deferred() -> Iterator[None]:
-    """Hold back a Ctrl-C until the block is done, so that an MCAP record is never written in half.
-
-    Only acts in the main thread while Python's default SIGINT handler is installed; a custom handler
-    is left alone. A block inside another costs nothing (the outer one holds the Ctrl-C back), so that a
-    caller writing many messages at once (:class:`~legged_thermal.telemetry.RobotTelemetry`) swaps the
-    handler once for all of them.
-    """
-    global _deferring_sigint
-    if (
-        _deferring_sigint
-        or threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
-        yield
-        return
-    received = False
-
-    def _remember(signum: int, frame: Any) -> None:
-        nonlocal received
-        received = True
-
-    signal.signal(signal.SIGINT, _remember)
-    _deferring_sigint = True
-    try:
-        yield
-    finally:
-        _deferring_sigint = False
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    if received:
-        raise KeyboardInterrupt
-
-
 def to_jsonable(value: Any) -> Any:
     """Convert a message to plain JSON types.
 
@@ -174,22 +135,16 @@ def to_jsonable(value: Any) -> Any:
     raise TypeError(f"cannot write a value of type {type(value).__name__} to JSON: {value!r}")
 
 
-def _jsonable_leaf(value: Any) -> Any:
-    """``json.dumps``'s ``default``: what :func:`to_jsonable` makes of a value that JSON cannot take as it is
-    (an array, a tensor, a numpy scalar)."""
-    return to_jsonable(value)
-
-
 def encode_json(message: Any) -> bytes:
-    """``message`` as compact JSON bytes, converted as :func:`to_jsonable` converts it.
+    """``message`` as compact JSON bytes, converted as :func:`to_jsonable` converts it (mapping keys must be
+    strings or numbers).
 
-    Plain values go straight to the C encoder, which calls :func:`to_jsonable` only for arrays, tensors
-    and numpy scalars; a message that the encoder refuses (a NaN or infinity among its plain floats, a key
-    it cannot take) is converted whole first, which writes NaN as ``null`` or raises the ``TypeError``
-    that names the bad type. Mapping keys must be strings or numbers.
+    Plain values go straight to the C encoder, which calls :func:`to_jsonable` only for what it cannot take
+    (arrays, tensors, numpy scalars); a message it refuses (a NaN among its plain floats, a bad type) is
+    converted whole first, which writes NaN as ``null`` or raises the ``TypeError`` naming the type.
     """
     try:
-        text = json.dumps(message, separators=(",", ":"), allow_nan=False, default=_jsonable_leaf)
+        text = json.dumps(message, separators=(",", ":"), allow_nan=False, default=to_jsonable)
     except (ValueError, TypeError):
         text = json.dumps(to_jsonable(message), separators=(",", ":"), allow_nan=False)
     return text.encode()

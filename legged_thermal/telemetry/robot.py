@@ -37,15 +37,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from legged_thermal.interrupts import sigint_deferred
 from legged_thermal.registry import closest
 from legged_thermal.sim.robot import FOOT_NAMES
-from legged_thermal.telemetry.mcap_log import (
-    TopicNotFoundError,
-    read_mcap,
-    sigint_deferred,
-    stack_messages,
-    time_ns,
-)
+from legged_thermal.telemetry.mcap_log import TopicNotFoundError, read_mcap, stack_messages, time_ns
 from legged_thermal.telemetry.schemas import FRAME_TRANSFORMS_SCHEMA, ROBOT_TOPICS, TF_TOPIC, env_topic
 
 if TYPE_CHECKING:
