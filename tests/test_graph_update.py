@@ -12,7 +12,7 @@ from collections.abc import Iterator
 
 import pytest
 import torch
-from test_learning import collect_rollout, small_cfg
+from learning_fakes import collect_rollout, small_cfg
 from test_symmetry import FakeA1Env
 
 from legged_thermal.config import ConfigError, build

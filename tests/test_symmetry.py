@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 import torch
+from learning_fakes import FakeEnv, small_cfg
 from tensordict import TensorDict
-from test_learning import FakeEnv, small_cfg
 
 from legged_thermal.learning.config import PPOConfig, SymmetryConfig, TrainConfig
 from legged_thermal.learning.models import HIO_CODE_KEY, HIO_TARGET_KEY
@@ -26,7 +26,7 @@ NAMES, JOINTS = SPEC["obs_names"], SPEC["joint_names"]
 
 
 class FakeA1Env(FakeEnv):
-    """The fake env of test_learning with the A1's observation and joint names."""
+    """The fake env of learning_fakes with the A1's observation and joint names."""
 
     def policy_spec(self) -> dict:
         return super().policy_spec() | {"obs_names": NAMES, "joint_names": JOINTS}
