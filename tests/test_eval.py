@@ -282,6 +282,14 @@ def test_thermal_mismatch_runs_draws_and_replots(
         exit_status(mismatch_main, ["--replot", str(saved), "--out", str(replot)]) == 0 and replot.is_file()
     )
     assert exit_status(mismatch_main, ["--replot", str(figure), "--out", str(replot)]) == 2
+    other = tmp_path / "other.json"  # a second policy's run, joined into one figure
+    other.write_text(json.dumps({"rows": [{**rows[0], "policy": "other"}]}))
+    replot.unlink()
+    both = ["--replot", str(saved), "--replot", str(other), "--out", str(replot)]
+    assert exit_status(mismatch_main, both) == 0 and replot.is_file()
+    missing = tmp_path / "none.json"
+    assert exit_status(mismatch_main, [*both[:2], "--replot", str(missing), *both[4:]]) == 2
+    assert f"--replot {missing}: expected a saved --json line" in capsys.readouterr().err
     assert exit_status(mismatch_main, [*argv, "--condition", "joule_scale=0"]) == 2
     assert exit_status(mismatch_main, [*argv, "--condition", "speed=2"]) == 2
     assert exit_status(endurance_main, [*argv[:2], "--joule-scale", "-1"]) == 2

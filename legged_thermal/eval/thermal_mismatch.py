@@ -12,7 +12,8 @@ the hottest motor's temperature over the run, one column per condition, one line
 
 A condition is ``nominal`` or ``KEY=VALUE[,KEY=VALUE...]`` over :data:`CONDITION_FIELDS`, e.g.
 ``--condition joule_scale=1.3,ambient=30``. With ``--json`` the last line is one JSON object (the rows, each
-with its run's trace); ``--replot FILE`` draws the figure from such a line saved to FILE, without running.
+with its run's trace); ``--replot FILE`` draws the figure from such a line saved to FILE, without running;
+repeated, from the rows of every file in turn (runs made one policy or one condition at a time).
 """
 
 from __future__ import annotations
@@ -108,7 +109,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="write the figure to this PNG file")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
-    p.add_argument("--replot", metavar="FILE", help="draw --out from a saved --json line instead of running")
+    p.add_argument(
+        "--replot",
+        metavar="FILE",
+        action="append",
+        help="draw --out from a saved --json line instead of running; repeat to join several files' rows",
+    )
     args = p.parse_args(argv)
     if args.replot and not args.out:
         p.error("--replot needs --out")
@@ -197,10 +203,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.replot:
         from legged_thermal.errors import InputError
 
-        try:
-            rows = json.loads(Path(args.replot).read_text().strip().splitlines()[-1])["rows"]
-        except (ValueError, KeyError, IndexError, TypeError):  # not text, not JSON, not its rows
-            raise InputError(f"--replot {args.replot}: expected a saved --json line of this tool") from None
+        rows = []
+        for file in args.replot:
+            try:
+                rows += json.loads(Path(file).read_text().strip().splitlines()[-1])["rows"]
+            except (OSError, ValueError, KeyError, IndexError, TypeError):  # unreadable, not JSON, not rows
+                raise InputError(f"--replot {file}: expected a saved --json line of this tool") from None
         print(plot_mismatch(rows, args.out))
         return 0
     from legged_thermal.device import default_device
