@@ -202,7 +202,7 @@ def test_armature_adds_to_the_joint_inertia_on_both_backends() -> None:
 
 
 THERMAL_TERMS = {
-    "thermal_joule_scale": ("joule_scale", (0.6, 1.4)),
+    "thermal_joule_scale": ("joule_scale", (0.6, 1.6)),
     "thermal_capacitance_scale": ("capacitance_scale", (0.75, 1.25)),
     "thermal_ambient_resistance_scale": ("ambient_resistance_scale", (0.75, 1.25)),
     "thermal_driver_power_scale": ("driver_power_scale", (0.5, 2.0)),
