@@ -157,6 +157,15 @@ class TorquesParams(RewardParams):
     joints: tuple[int, ...] = ()
     """Indices of the joints summed, in the sim's joint order (FR, FL, RR, RL x hip, thigh, calf; the
     calves are 2, 5, 8, 11); empty: all."""
+    max_command: float | None = None
+    """Only while the planar command's norm is at most this [m/s] and the yaw-rate command's at most this
+    [rad/s] (e.g. 0.1: standing, where the shipped policies stand on a lopsided, hot stance;
+    docs/RESULTS.md, issue 26); None: always."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.max_command is not None and not self.max_command >= 0.0:
+            raise ValueError(f"max_command must be >= 0 [m/s] or absent, got {self.max_command}")
 
 
 @cache
@@ -177,7 +186,12 @@ class TorquesL2(RewardTerm):
         torque = data.joint_torque
         if self.params.joints:
             torque = torque.index_select(1, _joint_index(self.params.joints, torque.device))
-        return torch.sum(torch.square(torque), dim=1)
+        effort = torch.sum(torch.square(torque), dim=1)
+        if self.params.max_command is None:
+            return effort
+        limit = self.params.max_command
+        planar = torch.linalg.vector_norm(data.command[:, :2], dim=1)
+        return effort * ((planar <= limit) & (data.command[:, 2].abs() <= limit))
 
 
 @dataclass(frozen=True)

@@ -97,6 +97,12 @@ def test_torques_l2_sums_the_selected_joints() -> None:
     assert term("torques_l2")(data).tolist() == pytest.approx(torque.square().sum(1).tolist())
     calves = [2.0**2 + 5.0**2 + 8.0**2 + 11.0**2, 14.0**2 + 17.0**2 + 20.0**2 + 23.0**2]
     assert term("torques_l2", joints=(2, 5, 8, 11))(data).tolist() == pytest.approx(calves)
+    # Standing only: robot 0 is asked to stand (0.05 m/s, 0.1 rad/s: within 0.1), robot 1 to turn.
+    standing = make_data(joint_torque=torque, command=torch.tensor([[0.03, 0.04, 0.1], [0.0, 0.0, 0.2]]))
+    effort = term("torques_l2", max_command=0.1)(standing).tolist()
+    assert effort == pytest.approx([torque[0].square().sum().item(), 0.0])
+    with pytest.raises(ValueError, match="max_command must be >= 0"):
+        term("torques_l2", max_command=-0.1)
 
 
 def test_foot_clearance_weights_height_error_by_foot_speed() -> None:

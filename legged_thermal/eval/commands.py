@@ -58,6 +58,7 @@ class Command:
 
 
 COMMANDS: tuple[Command, ...] = (
+    Command("stand", (0.0, 0.0, 0.0), "stand still"),
     Command("forward_0.5", (0.5, 0.0, 0.0), "forward 0.5 m/s"),
     Command("forward_1.0", (1.0, 0.0, 0.0), "forward 1.0 m/s (the endurance command)"),
     Command("forward_1.2", (1.2, 0.0, 0.0), "forward 1.2 m/s"),
