@@ -11,6 +11,7 @@ from functools import cache
 
 import torch
 
+from legged_thermal.config import check_fields
 from legged_thermal.rewards.base import REWARD_TERMS, RewardParams, RewardTerm, StepData
 from legged_thermal.thermal import cbf_barrier
 
@@ -164,8 +165,7 @@ class TorquesParams(RewardParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.max_command is not None and not self.max_command >= 0.0:
-            raise ValueError(f"max_command must be >= 0 [m/s] or absent, got {self.max_command}")
+        check_fields(self, non_negative=("max_command",))
 
 
 @cache

@@ -101,7 +101,7 @@ def test_torques_l2_sums_the_selected_joints() -> None:
     standing = make_data(joint_torque=torque, command=torch.tensor([[0.03, 0.04, 0.1], [0.0, 0.0, 0.2]]))
     effort = term("torques_l2", max_command=0.1)(standing).tolist()
     assert effort == pytest.approx([torque[0].square().sum().item(), 0.0])
-    with pytest.raises(ValueError, match="max_command must be >= 0"):
+    with pytest.raises(ValueError, match=r"max_command = -0.1: expected >= 0"):
         term("torques_l2", max_command=-0.1)
 
 
