@@ -211,12 +211,16 @@ def bench_env(args: argparse.Namespace, env: Any = None) -> dict[str, Any]:
     eager_steps_per_s = args.steps * env.num_envs / elapsed
     graphs: dict[str, Any] = {"graphs": bench_graphs.CPU_NOTE}
     if bench_graphs.graphs_wanted(args):
-        graph = bench_graphs.env_steps(args, env, _synchronize)
-        graphs = {
-            "graph_env_steps_per_s": graph["env_steps_per_s"],
-            "graph_elapsed_s": graph["elapsed_s"],
-            "graph_speedup": graph["env_steps_per_s"] / eager_steps_per_s,
-        }
+
+        def measure() -> dict[str, Any]:
+            graph = bench_graphs.env_steps(args, env, _synchronize)
+            return {
+                "graph_env_steps_per_s": graph["env_steps_per_s"],
+                "graph_elapsed_s": graph["elapsed_s"],
+                "graph_speedup": graph["env_steps_per_s"] / eager_steps_per_s,
+            }
+
+        graphs = bench_graphs.guarded(measure)
     elif args.eager_only:
         graphs = {"graphs": "skipped (--eager-only)"}
     return {
@@ -284,15 +288,22 @@ def bench_train(args: argparse.Namespace, env: Any = None) -> dict[str, Any]:
         "graphs": bench_graphs.CPU_NOTE if not args.eager_only else "skipped (--eager-only)"
     }
     if bench_graphs.graphs_wanted(args):
-        graph = _train_run(args, env, graphs=True)
-        graphs = {
-            "graph_env_steps_per_s": graph["env_steps_per_s"],
-            "graph_elapsed_s": graph["elapsed_s"],
-            "graph_speedup": graph["env_steps_per_s"] / eager["env_steps_per_s"],
-            "graph_profile_s_per_iteration": graph["profile_s_per_iteration"],
-            "graph_mean_reward": graph["mean_reward"],
-            "graph_check": bench_graphs.check(args, lambda extra: _task_config(args, extra)),
-        }
+
+        def measure() -> dict[str, Any]:
+            graph = _train_run(args, env, graphs=True)
+            return {
+                "graph_env_steps_per_s": graph["env_steps_per_s"],
+                "graph_elapsed_s": graph["elapsed_s"],
+                "graph_speedup": graph["env_steps_per_s"] / eager["env_steps_per_s"],
+                "graph_profile_s_per_iteration": graph["profile_s_per_iteration"],
+                "graph_mean_reward": graph["mean_reward"],
+            }
+
+        graphs = bench_graphs.guarded(measure)
+        check = bench_graphs.guarded(
+            lambda: bench_graphs.check(args, lambda extra: _task_config(args, extra))
+        )
+        graphs["graph_check"] = check
     return {
         **_header(args, "train"),
         "iterations": args.iterations,
@@ -310,18 +321,24 @@ def bench_all(args: argparse.Namespace) -> dict[str, Any]:
     train = bench_train(args, env)
     peak = [r["gpu_memory_used_gb"] for r in (physics, env_result, train) if r["gpu_memory_used_gb"]]
     physics_rate = physics["env_steps_per_s"]
-    graphs: dict[str, Any] = {"graphs": train.get("graphs")}
+    graphs: dict[str, Any] = {"graphs": train.get("graphs") or env_result.get("graphs")}
+    if "graph_env_steps_per_s" in env_result:
+        graphs["graph_env_env_steps_per_s"] = env_result["graph_env_steps_per_s"]
+        graphs["graph_env_over_physics"] = env_result["graph_env_steps_per_s"] / physics_rate
+        graphs["graph_env_speedup"] = env_result["graph_speedup"]
     if "graph_env_steps_per_s" in train:
-        graphs = {
-            "graph_env_env_steps_per_s": env_result["graph_env_steps_per_s"],
-            "graph_train_env_steps_per_s": train["graph_env_steps_per_s"],
-            "graph_env_over_physics": env_result["graph_env_steps_per_s"] / physics_rate,
-            "graph_train_over_physics": train["graph_env_steps_per_s"] / physics_rate,
-            "graph_env_speedup": env_result["graph_speedup"],
-            "graph_train_speedup": train["graph_speedup"],
-            "graph_train_profile_s_per_iteration": train["graph_profile_s_per_iteration"],
-            "graph_check": train["graph_check"],
-        }
+        graphs["graph_train_env_steps_per_s"] = train["graph_env_steps_per_s"]
+        graphs["graph_train_over_physics"] = train["graph_env_steps_per_s"] / physics_rate
+        graphs["graph_train_speedup"] = train["graph_speedup"]
+        graphs["graph_train_profile_s_per_iteration"] = train["graph_profile_s_per_iteration"]
+    errors = {
+        f"{name}_graphs_error": r["graphs_error"]
+        for name, r in (("env", env_result), ("train", train))
+        if "graphs_error" in r
+    }
+    graphs |= errors
+    if "graph_check" in train:
+        graphs["graph_check"] = train["graph_check"]
     return {
         **_header(args, "all"),
         "physics_env_steps_per_s": physics_rate,
@@ -390,6 +407,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=2)
     print(json.dumps(result))
+    check = result.get("graph_check")
+    if isinstance(check, dict) and not check.get("passed", False):
+        reason = check.get("graphs_error") or f"over the tolerances: {', '.join(check['failed'])}"
+        raise SystemExit(f"bench: graph_check failed ({reason}); the figures above are written")
     return result
 
 

@@ -17,6 +17,30 @@ from typing import Any
 CPU_NOTE = "skipped: CUDA graphs need a GPU (on the CPU the graph code runs eagerly; see the tests)"
 GRAPH_SETTINGS = ("env.graph_step=true", "train.ppo.graph_update=true")
 """The task overrides of the graph setting."""
+CHECK_TOLERANCES = {
+    "eager_steps_max_abs_diff": 1e-3,
+    "captured_step_max_abs_diff": 1e-3,
+    "replayed_steps_max_abs_diff": 5e-2,
+    "update_weights_max_abs_diff": 1e-4,
+    "update_losses_max_abs_diff": 1e-3,
+}
+"""Largest absolute differences the check allows, over every storage field, weight and loss. The eager
+steps' bound is the two envs' run-to-run spread on one GPU (contact forces summed by atomics); the
+captured step may differ by that much, float32 rounding of values up to about 30 aside; the replays by
+what a spread of that size grows to over a 24-step rollout; the update runs on the same inputs."""
+
+
+def guarded(measure: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """``measure()``, or ``{"graphs_error": ...}`` when it raises: a failed capture costs the run its graph
+    figures, never the eager figures measured before it (the traceback goes to stderr)."""
+    import sys
+    import traceback
+
+    try:
+        return measure()
+    except Exception as error:  # any failure of the graph path is a result to record
+        traceback.print_exc(file=sys.stderr)
+        return {"graphs_error": f"{type(error).__name__}: {error}"[:1000]}
 
 
 def graphs_wanted(args: argparse.Namespace) -> bool:
@@ -81,7 +105,8 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
 
     Returns:
         The largest absolute differences: per step of the rollout (over every storage field), of the
-        eager steps, the captured step, the replays, and of the weights and losses after the update.
+        eager steps, the captured step, the replays, and of the weights and losses after the update;
+        with :data:`CHECK_TOLERANCES`, the keys that exceed them (``failed``) and ``passed``.
     """
     import torch
 
@@ -123,7 +148,7 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
             getattr(eager.alg, model).parameters(), getattr(graph.alg, model).parameters(), strict=True
         )
     ]
-    return {
+    result = {
         "envs": args.check_envs,
         "rollout_max_abs_diff_per_step": [float(f"{d:.3g}") for d in per_step],
         "eager_steps_max_abs_diff": max(per_step[:WARMUP_STEPS]),
@@ -132,3 +157,5 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
         "update_weights_max_abs_diff": max(weights),
         "update_losses_max_abs_diff": max(abs(losses[0][k] - losses[1][k]) for k in losses[0]),
     }
+    failed = sorted(k for k, bound in CHECK_TOLERANCES.items() if not result[k] <= bound)
+    return {**result, "tolerances": CHECK_TOLERANCES, "failed": failed, "passed": not failed}

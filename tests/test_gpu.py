@@ -1,0 +1,78 @@
+"""The CUDA graphs on a GPU (skipped without one): a real capture and replay of the rollout and of the
+PPO + HIO update against the eager code from the same state, within the bench's ``CHECK_TOLERANCES``; the
+same after reset-mode draws and interval terms fire amid the replays; and training with both graphs on.
+
+Run on a card with ``python -m pytest tests/test_gpu.py -v -s`` (``-s`` prints each check's differences).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch
+
+from legged_thermal.bench_graphs import CHECK_TOLERANCES, GRAPH_SETTINGS, check
+from legged_thermal.config import build
+from legged_thermal.envs.config import TaskConfig
+from legged_thermal.envs.tasks import TASKS
+
+pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+
+EVENTS = (
+    "env.episode_length_s=0.3",  # 15 steps: time-outs, and so reset-mode draws, inside a 24-step rollout
+    "randomisation.payload_mass.interval_s=0.1",  # an interval term due every 5 steps
+    "randomisation.joint_friction.interval_s=0.1",  # refreshes the solver's model amid the replays
+)
+
+
+def _task_config(*overrides: str) -> TaskConfig:
+    return build(TaskConfig, TASKS.get("a1_thermal").files(), ["seed=1", *overrides])
+
+
+def _check(*overrides: str, envs: int = 256) -> dict[str, Any]:
+    args = argparse.Namespace(check_envs=envs, device="cuda", seed=1)
+    result = check(args, lambda extra: _task_config(*overrides, *extra))
+    print(json.dumps({k: v for k, v in result.items() if k != "tolerances"}))
+    return result
+
+
+def test_captured_rollout_and_update_match_eager() -> None:
+    result = _check()
+    assert result["tolerances"] == CHECK_TOLERANCES
+    for key, bound in CHECK_TOLERANCES.items():
+        assert result[key] <= bound, f"{key} = {result[key]:.3g} > {bound:g}"
+    assert result["passed"]
+
+
+def test_capture_with_resets_and_interval_terms_matches_eager() -> None:
+    result = _check(*EVENTS)
+    for key, bound in CHECK_TOLERANCES.items():
+        assert result[key] <= bound, f"{key} = {result[key]:.3g} > {bound:g}"
+
+
+def test_training_with_both_graphs_learns(tmp_path: Path) -> None:
+    """Three iterations as the task trains with both graph settings: finite losses, weights that moved."""
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+    from legged_thermal.learning.runner import make_runner
+
+    quiet = ('train.runner.console="quiet"', 'train.runner.logger="tensorboard"')
+    cfg = _task_config("env.num_envs=512", *quiet, *GRAPH_SETTINGS, *EVENTS)
+    env = A1ThermalEnv(cfg, device="cuda")
+    stats: list[dict[str, float]] = []
+    with contextlib.redirect_stdout(io.StringIO()):
+        runner = make_runner(env, cfg.train, tmp_path, on_iteration=lambda it, s: stats.append(s))
+    before = [p.detach().clone() for p in runner.alg.actor.parameters()]
+    runner.learn(3, init_at_random_ep_len=True)
+    after = list(runner.alg.actor.parameters())
+    assert len(stats) == 3
+    losses = {k: v for k, v in stats[-1].items() if k.startswith("Loss/")}
+    assert losses and all(math.isfinite(v) for v in losses.values()), losses
+    assert all(torch.isfinite(p).all() for p in after)
+    assert max(float((p - q).abs().max()) for p, q in zip(after, before, strict=True)) > 0
