@@ -273,6 +273,11 @@ class A1ThermalEnv(VecEnv):
         new = ranges[:, 0] + (ranges[:, 1] - ranges[:, 0]) * u[:, :3]
         small = torch.linalg.vector_norm(new[:, :2], dim=1) < c.small_command_threshold
         new[:, :2] *= (~small).unsqueeze(1)
+        if c.turning_fraction > 0.0:  # drawn only when asked, so that other tasks' streams are unchanged
+            turning = (
+                torch.rand(self.num_envs, generator=self.generator, device=self.device) < c.turning_fraction
+            )
+            new[:, :2] *= (~turning).unsqueeze(1)
         new *= (u[:, 3:] >= c.standing_fraction).float()
         self.commands = torch.where(mask.unsqueeze(1), new, self.commands)
 

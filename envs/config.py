@@ -32,12 +32,15 @@ class CommandConfig:
     """Fraction of sampled commands set to zero (standing still) [-]."""
     small_command_threshold: float = 0.1
     """Planar commands with a norm below this are set to zero [m/s]."""
+    turning_fraction: float = 0.0
+    """Fraction of sampled commands that turn in place: the planar command set to zero, the yaw rate
+    kept [-]."""
 
     def __post_init__(self) -> None:
         check_fields(
             self,
             non_negative=("resample_time_s", "small_command_threshold"),
-            fraction=("standing_fraction",),
+            fraction=("standing_fraction", "turning_fraction"),
             ordered=("lin_vel_x", "lin_vel_y", "ang_vel_yaw"),
         )
 

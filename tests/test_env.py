@@ -26,6 +26,23 @@ def env():
     return A1ThermalEnv(task_config("a1_thermal"), device="cpu")
 
 
+def test_turning_fraction_turns_in_place() -> None:
+    """Every command of turning_fraction 1 turns in place: no planar part, yaw rates across the range."""
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+    overrides = ("env.num_envs=64", 'sim.terrain="plane"', "env.commands.turning_fraction=1.0")
+    env = A1ThermalEnv(
+        task_config("a1_thermal", *overrides, "env.commands.standing_fraction=0.0"), device="cpu"
+    )
+    env._resample_commands(torch.ones(env.num_envs, dtype=torch.bool))
+    low, high = env.cfg.env.commands.ang_vel_yaw
+    assert torch.all(env.commands[:, :2] == 0.0)
+    assert torch.all((env.commands[:, 2] >= low) & (env.commands[:, 2] <= high))
+    assert float(env.commands[:, 2].abs().max()) > 0.5 * high
+    with pytest.raises(ConfigError, match="turning_fraction"):
+        task_config("a1_thermal", "env.commands.turning_fraction=1.5")
+
+
 def test_task_files_set_the_paper_weights_and_the_recipe() -> None:
     """Table 2's weights but for the recipe's documented deviations (envs/tasks/a1_thermal.toml)."""
     thermal, baseline = task_config("a1_thermal"), task_config("a1_baseline")
