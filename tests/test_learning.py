@@ -290,13 +290,13 @@ def test_episode_statistics_match_rsl_rl_without_a_host_sync_per_step(
 
 
 def test_the_private_rsl_rl_state_is_checked_by_name() -> None:
-    """rsl_private's check passes on rsl-rl's own Logger and names an attribute that a release dropped or
-    retyped."""
+    """rsl_mirror's logger check passes on rsl-rl's own Logger and names an attribute that a release dropped
+    or retyped."""
     from collections import deque
 
     from rsl_rl.utils.logger import Logger
 
-    from legged_thermal.learning.rsl_private import check_logger
+    from legged_thermal.learning.rsl_mirror import check_logger
 
     logger = Logger(None, {"algorithm": {}}, {}, 5, False, 1, 0, "cpu")
     check_logger(logger)  # rsl-rl-lib 5.5.1, as installed

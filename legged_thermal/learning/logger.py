@@ -4,7 +4,7 @@ sync per env step.
 
 It uses rsl-rl-lib 5.5.1's public interfaces: the scalars are recorded by a ``LogWriter``
 (:class:`ScalarRecorder`) put around the writer that rsl-rl builds, ``log()`` is extended, not copied; the
-one use of rsl-rl's private state (the episode buffers) is :mod:`legged_thermal.learning.rsl_private`.
+one use of rsl-rl's private state (the episode buffers) is in :mod:`legged_thermal.learning.rsl_mirror`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import torch
 from rsl_rl.utils import LogWriter, WandbLogWriter
 from rsl_rl.utils.logger import Logger
 
-from legged_thermal.learning.rsl_private import DeferredEpisodeStats
+from legged_thermal.learning.rsl_mirror import DeferredEpisodeStats
 
 IterationCallback = Callable[[int, dict[str, float]], None]
 """``on_iteration(iteration, scalars)``: the scalars rsl-rl logged this iteration, by tag
