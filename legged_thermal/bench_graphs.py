@@ -1,5 +1,7 @@
-"""The bench's CUDA-graph settings (issue 22): the env step and training with graphs, in the process that
-measured them without, and a check that a captured step and update compute what the eager ones do.
+"""The bench's CUDA-graph settings: the env step and training with graphs, in the process that
+measured them without, and a check that a captured step and update compute what the eager ones do (the
+runner with both settings steps a :class:`~legged_thermal.learning.graph_rollout.GraphStepEnv` and updates
+with :class:`~legged_thermal.learning.graph_update.GraphUpdateHIOPPO`).
 
 :mod:`legged_thermal.bench` calls these on CUDA (``--mode env``, ``train`` and ``all``); on a CPU it reports
 :data:`CPU_NOTE` instead. Heavy imports happen inside the functions, as in the bench.
@@ -49,31 +51,32 @@ def graphs_wanted(args: argparse.Namespace) -> bool:
 
 
 def env_steps(args: argparse.Namespace, env: Any, synchronize: Callable[[str], None]) -> dict[str, Any]:
-    """The env step as graphs (:class:`~legged_thermal.learning.graph_rollout.GraphStep`), with random
-    actions drawn inside graph A as the eager bench draws them; timed as ``bench_env`` times ``env.step``."""
+    """The env step as graphs (:class:`~legged_thermal.learning.graph_rollout.GraphStepEnv`), with random
+    actions drawn on the device before each step as ``bench_env`` draws them; timed as ``bench_env`` times
+    ``env.step``."""
     import torch
 
-    from legged_thermal.learning.graph_rollout import WARMUP_STEPS, GraphStep
+    from legged_thermal.learning.graph_rollout import WARMUP_STEPS, GraphStepEnv
 
     generator = torch.Generator(device=env.device).manual_seed(args.seed)
     actions = torch.empty(env.num_envs, env.num_actions, device=env.device)
-    step = GraphStep(
-        env, lambda obs: actions.normal_(generator=generator), lambda *a: None, generators=[generator]
-    )
-    with torch.inference_mode(), step.session():
+    graph_env = GraphStepEnv(env)
+    with torch.inference_mode():
         for _ in range(max(args.warmup, WARMUP_STEPS + 1)):  # the warm-up steps and the capture
-            step.step()
+            graph_env.step(actions.normal_(generator=generator))
         synchronize(args.device)
         t0 = time.perf_counter()
         for _ in range(args.steps):
-            step.step()
+            graph_env.step(actions.normal_(generator=generator))
         synchronize(args.device)
         elapsed = time.perf_counter() - t0
     return {"env_steps_per_s": args.steps * env.num_envs / elapsed, "elapsed_s": elapsed}
 
 
-def _eager_rollout(runner: Any) -> Any:
-    """rsl-rl's rollout loop (act, env.step, process_env_step), without the logger; the last observations."""
+def _rollout(runner: Any) -> Any:
+    """rsl-rl's rollout loop (act, env.step, process_env_step) on the runner's env (a
+    :class:`~legged_thermal.learning.graph_rollout.GraphStepEnv` with ``env.graph_step``), without the
+    logger; the last observations."""
     env, alg = runner.env, runner.alg
     obs = env.get_observations()
     for _ in range(runner.cfg["num_steps_per_env"]):
@@ -126,9 +129,7 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
         torch.manual_seed(args.seed)
         runner.alg.train_mode()
         with torch.inference_mode():
-            rollout = runner.graph_rollout
-            obs = _eager_rollout(runner) if rollout is None else rollout.collect()
-            runner.alg.compute_returns(obs)
+            runner.alg.compute_returns(_rollout(runner))
     reference, captured = _storage_tensors(eager.alg.storage), _storage_tensors(graph.alg.storage)
     per_step = [
         max(float((reference[k][t].float() - captured[k][t].float()).abs().max()) for k in reference)

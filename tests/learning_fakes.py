@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import torch
+from rsl_rl.algorithms import PPO
 from rsl_rl.env import VecEnv
+from rsl_rl.utils.logger import Logger
 from tensordict import TensorDict
 
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.learning.config import RunnerConfig, TrainConfig
-from legged_thermal.learning.ppo import HIOPPO
 
 FRAME, HISTORY, ACTIONS = 57, 6, 12
 
@@ -78,12 +79,15 @@ def small_cfg(max_iterations: int = 2, **runner: object) -> TrainConfig:
     return TrainConfig(runner=RunnerConfig(max_iterations=max_iterations, **settings))
 
 
-def collect_rollout(alg: HIOPPO, env: FakeEnv, steps: int) -> None:
-    """Fill the rollout storage as rsl-rl's runner does, and compute the returns."""
+def collect_rollout(alg: PPO, env: VecEnv, steps: int, *, logger: Logger | None = None) -> None:
+    """Fill the rollout storage as rsl-rl's runner does (the ``logger``'s bookkeeping too, if given), and
+    compute the returns."""
     obs = env.get_observations()
     with torch.inference_mode():
         for _ in range(steps):
             actions = alg.act(obs)
             obs, rewards, dones, extras = env.step(actions)
             alg.process_env_step(obs, rewards, dones, extras)
+            if logger is not None:
+                logger.process_env_step(rewards, dones, extras)
         alg.compute_returns(obs)

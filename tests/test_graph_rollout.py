@@ -1,8 +1,9 @@
-"""The graph rollout (legged_thermal.learning.graph_rollout) on the CPU, where its steps run eagerly: the
-eager rollout's storage, weights and logs from the same seed, with the CUDA control flow run through stand-ins
-for the graphs (warm-up, one capture, replays, a capture again after a load); no host read in a step
-(policy and encoder inference, the env, the storage and logger writes); host state that a replay would
-not change is an error; the state carry."""
+"""The graph rollout (legged_thermal.learning.graph_rollout's GraphStepEnv, which rsl-rl's own loop steps)
+on the CPU, where its steps run eagerly: the eager rollout's storage, weights and logs from the same seed,
+with the CUDA control flow run through stand-ins for the graphs (warm-up, one capture, replays across
+iterations and a checkpoint load, a capture again when an env tensor changes shape); no host read in a
+rollout (policy and encoder inference, the env, the storage and logger writes) but the NaN flag at its end;
+host state that a replay would not change is an error; the state carry."""
 
 from __future__ import annotations
 
@@ -15,14 +16,15 @@ from typing import Any
 
 import pytest
 import torch
+from learning_fakes import collect_rollout
 from test_graph_update import forbid_host_reads
 
 from legged_thermal.config import ConfigError, build
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import TASKS
-from legged_thermal.learning.graph_rollout import WARMUP_STEPS, GraphStep
+from legged_thermal.learning.graph_rollout import WARMUP_STEPS, GraphStepEnv
 from legged_thermal.learning.graph_state import StateCarry, host_changes
-from legged_thermal.learning.runner import HIORunner, make_runner
+from legged_thermal.learning.runner import ResumableRunner, make_runner
 
 NUM_ENVS, STEPS = 4, 6
 OVERRIDES = (
@@ -51,7 +53,7 @@ def task_config(*overrides: str) -> TaskConfig:
     return build(TaskConfig, TASKS.get("a1_thermal").files(), [*OVERRIDES, *overrides])
 
 
-def make(tmp_path: Path | None, *, graph: bool, overrides: tuple[str, ...] = ()) -> HIORunner:
+def make(tmp_path: Path | None, *, graph: bool, overrides: tuple[str, ...] = ()) -> ResumableRunner:
     """A runner on a fresh CPU env (Newton backend), seeded by the task's seed."""
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
 
@@ -59,18 +61,18 @@ def make(tmp_path: Path | None, *, graph: bool, overrides: tuple[str, ...] = ())
     env = A1ThermalEnv(cfg, device="cpu")
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models
         runner = make_runner(env, cfg.train, tmp_path, graph_step=graph)
-    assert (runner.graph_rollout is not None) == graph
+    assert isinstance(runner.env, GraphStepEnv) == graph
     return runner
 
 
 class StandIns:
-    """The CUDA control flow of a :class:`GraphStep` on the CPU: its warm-up runs the step eagerly, its
+    """The CUDA control flow of a :class:`GraphStepEnv` on the CPU: its warm-up runs the step eagerly, its
     "capture" returns a graph whose replay runs the captured Python again; every call is listed.
 
     A real replay reads the tensors the capture saw: before each replay, every tensor of the env's objects
     must be the one it was when the graph was captured (but the outputs in ``env.extras``)."""
 
-    def __init__(self, step: GraphStep, monkeypatch: pytest.MonkeyPatch) -> None:
+    def __init__(self, step: GraphStepEnv, monkeypatch: pytest.MonkeyPatch) -> None:
         self.calls: list[str] = []
         eager = step._eager
 
@@ -112,7 +114,7 @@ CAPTURE = ["capture", "replay", "capture", "replay"]
 REPLAY = ["replay", "replay"]
 
 
-def learn(runner: HIORunner, iterations: int, seed: int = 5) -> list[dict[str, float]]:
+def learn(runner: ResumableRunner, iterations: int, seed: int = 5) -> list[dict[str, float]]:
     """``iterations`` iterations with the policy's random draws seeded; returns the logged scalars."""
     torch.manual_seed(seed)
     scalars: list[dict[str, float]] = []
@@ -121,7 +123,7 @@ def learn(runner: HIORunner, iterations: int, seed: int = 5) -> list[dict[str, f
     return scalars
 
 
-def assert_same_training(eager: HIORunner, graph: HIORunner) -> None:
+def assert_same_training(eager: ResumableRunner, graph: ResumableRunner) -> None:
     """Bitwise the same rollout storage, weights, optimiser states and episode statistics."""
     for a, b in ((eager.alg.storage, graph.alg.storage),):
         for key in a.observations.keys():  # noqa: SIM118 (TensorDict)
@@ -147,7 +149,7 @@ def test_the_graph_rollout_matches_the_eager_rollout(
     curricula): the same storage, weights and logged scalars as rsl-rl's eager loop. Through the stand-ins:
     three warm-up steps, one captured step, replays but for the steps with an interval term due."""
     eager, graph = make(tmp_path / "eager", graph=False), make(tmp_path / "graph", graph=True)
-    stand_ins = StandIns(graph.graph_rollout.graph_step, monkeypatch) if flow != "cpu" else None
+    stand_ins = StandIns(graph.env, monkeypatch) if flow != "cpu" else None
     expected, logged = learn(eager, 2), learn(graph, 2)
     assert_same_training(eager, graph)
     assert [list(s) for s in logged] == [list(s) for s in expected]
@@ -174,65 +176,62 @@ def interval_due(dt: float, interval_s: float, steps: int) -> list[bool]:
     return due
 
 
-def test_the_graphs_are_captured_again_after_a_load(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A checkpoint loaded into the runner, or a module buffer moved (the normaliser's), captures again;
-    replays otherwise."""
+def test_the_graphs_replay_across_a_load_and_capture_again_when_a_tensor_changes_shape(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The env's graphs read no module: iterations (the normaliser's buffers replaced by each update) and a
+    checkpoint loaded into the runner replay them; an env tensor that outside code replaced with another
+    shape captures again."""
     runner = make(tmp_path, graph=True, overrides=("train.policy.actor_obs_normalization=true",))
-    stand_ins = StandIns(runner.graph_rollout.graph_step, monkeypatch)
+    env = runner.env
+    stand_ins = StandIns(env, monkeypatch)
     captured = ["warm-up"] * WARMUP_STEPS + CAPTURE
     learn(runner, 1)
     assert [c for c in stand_ins.take() if c != "eager"][: len(captured)] == captured
-    learn(runner, 1)  # the normaliser replaced its _std: put back where the graphs read it, no capture
-    assert "capture" not in stand_ins.take()
-    step = runner.graph_rollout.graph_step
-    step.prepare()  # as the next rollout starts: the buffers the graphs read, with the updated statistics
-    actor = runner.alg.actor
-    assert all(step.buffers.pinned[(id(actor), name)] is b for name, b in actor.named_buffers())
+    learn(runner, 1)
     runner.load(tmp_path / "model_1.pt")
     learn(runner, 1)
-    calls = [c for c in stand_ins.take() if c != "eager"]  # steps with an interval term due: eager
-    assert calls[: len(captured)] == captured and calls.count("capture") == 2
+    assert "capture" not in stand_ins.take()
+    env.env.foot_air_time = torch.zeros(env.num_envs, 5)  # another shape: the graphs cannot read it in place
+    env.put_back_replaced_tensors()
+    assert env.graphs is None and env.warmup_left == WARMUP_STEPS
 
 
-def test_a_step_reads_nothing_to_the_host(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The policy's inference (HIO encoder, sampling, value) and ``process_env_step`` alone, then a whole
-    rollout of graph steps (host part, both graphs' work, the simulator, resets, the storage and logger
-    writes): no tensor or Warp array read to the host; the rollout reads its NaN flag once at the end.
-    (A step with an interval term due is the host's: the joint terms' model refresh reads the host.)"""
+def test_a_rollout_reads_nothing_to_the_host_but_its_nan_flag(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A whole rollout as rsl-rl's loop runs it: the policy's inference (HIO encoder, sampling, value), the
+    env's graph steps (host part, both graphs' work, the simulator, resets), ``process_env_step`` and the
+    logger's bookkeeping read no tensor or Warp array to the host; the env reads its NaN flag once at the
+    end. (A step with an interval term due is the host's: the joint terms' model refresh reads the host.)"""
     import warp as wp
 
     intervals = ("randomisation.payload_mass.interval_s=20.0", "randomisation.joint_friction.interval_s=20.0")
     runner = make(tmp_path, graph=True, overrides=intervals)
-    alg, env, rollout = runner.alg, runner.env, runner.graph_rollout
-    runner.logger.init_logging_writer()
-    with torch.inference_mode():
-        rollout.collect()  # first-call work (lazy buffers, warm-up) outside the check
-        alg.storage.clear()
-        obs = env.get_observations()
-        env.episode_length_buf[:2] = env.max_episode_length - 4  # envs 0 and 1 time out in the third step
-        forbid_host_reads(monkeypatch)
-        monkeypatch.setattr(wp.array, "numpy", lambda *a, **k: pytest.fail("Warp array read to the host"))
-        actions = alg.act(obs)
-        obs, rewards, dones, extras = env.step(actions)
-        alg.process_env_step(obs, rewards, dones, extras)
-        alg.storage.clear()
-        reads: list[tuple[int, ...]] = []
-        monkeypatch.setattr(torch.Tensor, "__bool__", lambda t: reads.append(tuple(t.shape)) or False)
-        rollout.collect()
-        monkeypatch.undo()
+    alg, env, logger = runner.alg, runner.env, runner.logger
+    logger.init_logging_writer()
+    collect_rollout(alg, env, STEPS, logger=logger)  # first-call work (lazy buffers, warm-up) unchecked
+    alg.storage.clear()
+    env.episode_length_buf[:2] = env.max_episode_length - 3  # envs 0 and 1 time out in the third step
+    forbid_host_reads(monkeypatch)
+    monkeypatch.setattr(wp.array, "numpy", lambda *a, **k: pytest.fail("Warp array read to the host"))
+    reads: list[tuple[int, ...]] = []
+    monkeypatch.setattr(torch.Tensor, "__bool__", lambda t: reads.append(tuple(t.shape)) or False)
+    collect_rollout(alg, env, STEPS, logger=logger)
+    monkeypatch.undo()
     assert reads == [()]  # the NaN flag
     assert alg.storage.step == STEPS and alg.storage.dones[2, :2].all()
-    assert len(runner.logger.ep_extras) == 2 * STEPS and len(runner.logger.episodes.pending) == 2 * STEPS
+    assert len(logger.ep_extras) == 2 * STEPS and len(logger.episodes.pending) == 2 * STEPS
 
 
 def test_a_captured_step_that_changes_host_state_fails_naming_it(monkeypatch: pytest.MonkeyPatch) -> None:
     """A reset-mode payload edits the solver's model, which the host hands over at the next step: its flag
     would be set by the capture only, never by a replay."""
     runner = make(None, graph=True, overrides=('randomisation.payload_mass.mode="reset"',))
-    StandIns(runner.graph_rollout.graph_step, monkeypatch)
+    StandIns(runner.env, monkeypatch)
     message = r"A1Sim._model_changes: 0 -> \d+.*env.graph_step=false"
-    with pytest.raises(RuntimeError, match=message), torch.inference_mode():
-        runner.graph_rollout.collect()
+    with pytest.raises(RuntimeError, match=message):
+        collect_rollout(runner.alg, runner.env, STEPS)
 
 
 def test_the_state_carry_keeps_each_tensor_in_place() -> None:
@@ -279,7 +278,7 @@ def test_graph_step_needs_the_hio_encoder_and_a_split_env() -> None:
     with pytest.raises(ConfigError, match=r"env.graph_step = true needs train.hio.enabled = true"):
         task_config("env.graph_step=true", "train.hio.enabled=false")
     with pytest.raises(ValueError, match="lacks apply_actions"):
-        GraphStep(object_with_device(), lambda obs: obs, lambda *a: None)
+        GraphStepEnv(object_with_device())
 
 
 def object_with_device() -> Any:

@@ -1,4 +1,5 @@
-"""The graph-ready PPO + HIO update (legged_thermal.learning.graph_update) on the CPU, where it runs eagerly:
+"""The graph-ready PPO + HIO update (legged_thermal.learning.graph_update's GraphUpdateHIOPPO, chosen by
+train.ppo.graph_update as rsl-rl's algorithm class) on the CPU, where it runs eagerly:
 the same result as rsl-rl's eager update, no host read in a mini-batch step and one per update, rsl-rl's
 adaptive learning-rate rule on the device, checkpoints that move between the two, and the errors."""
 
@@ -17,10 +18,10 @@ from test_symmetry import FakeA1Env
 
 from legged_thermal.config import ConfigError, build
 from legged_thermal.learning.config import HIOConfig, PolicyConfig, PPOConfig, SymmetryConfig, TrainConfig
-from legged_thermal.learning.graph_optim import adaptive_learning_rate
-from legged_thermal.learning.graph_update import GraphUpdate
+from legged_thermal.learning.graph_update import GraphUpdateHIOPPO
 from legged_thermal.learning.ppo import HIOPPO
 from legged_thermal.learning.rsl_cfg import make_train_cfg, observation_layout
+from legged_thermal.learning.rsl_mirror import adaptive_learning_rate
 from legged_thermal.learning.runner import make_runner
 
 MIRROR = SymmetryConfig(use_mirror_loss=True, mirror_loss_coeff=0.2)
@@ -73,7 +74,7 @@ def make_alg(
     cfg = TrainConfig(ppo, hio or HIOConfig(), policy or PolicyConfig(), small_cfg().runner)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models
         alg = make_runner(env, cfg, None).alg
-    assert isinstance(alg, HIOPPO) and (alg._graph_update is not None) == graph
+    assert isinstance(alg, HIOPPO) and isinstance(alg, GraphUpdateHIOPPO) == graph
     return alg, env
 
 
@@ -170,16 +171,15 @@ def test_a_mini_batch_step_makes_no_host_read(monkeypatch: pytest.MonkeyPatch) -
     on its first call (fresh optimiser state, the mirror's first use) and on a later one."""
     alg, env = make_alg(graph=True, env=SpecReadingEnv())
     collect_rollout(alg, env, steps=8)
-    graph: GraphUpdate = alg._graph_update
-    graph._bind_sources()
+    alg._bind_sources()
     index = torch.randperm(128)[:32]
     before = [p.detach().clone() for p in alg.actor.parameters()]
     forbid_host_reads(monkeypatch)
-    graph.step(index)
-    graph.step(index.flip(0))
+    alg.mini_batch_step(index)
+    alg.mini_batch_step(index.flip(0))
     monkeypatch.undo()
     assert all(not torch.equal(a, p) for a, p in zip(before, alg.actor.parameters(), strict=True))
-    assert graph.sums.isfinite().all() and graph.sums[0] > 0  # the value loss was added
+    assert alg.sums.isfinite().all() and alg.sums[0] > 0  # the value loss was added
 
 
 def test_an_update_reads_the_host_once(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -236,8 +236,8 @@ def test_checkpoints_move_between_the_eager_and_the_graph_update() -> None:
         assert type(alg.learning_rate) is float and alg.learning_rate == pytest.approx(source.learning_rate)
         loaded.append((alg, alg_env))
     graph_alg = loaded[1][0]
-    assert graph_alg.optimizer.param_groups[0]["lr"] is graph_alg._graph_update.lr
-    assert float(graph_alg._graph_update.lr) == pytest.approx(source.learning_rate)
+    assert graph_alg.optimizer.param_groups[0]["lr"] is graph_alg.lr_on_device
+    assert float(graph_alg.lr_on_device) == pytest.approx(source.learning_rate)
     for alg, alg_env in loaded:
         train_twice(alg, alg_env)
     assert_same_training_state(loaded[0][0], graph_alg, **TOLERANCES[torch.float32])
@@ -249,7 +249,6 @@ def test_the_graphs_are_captured_once_and_again_after_a_load(monkeypatch: pytest
     normaliser's replaced buffers put back; a checkpoint loaded into the optimisers captures again."""
     policy = PolicyConfig(actor_obs_normalization=True, critic_obs_normalization=True)
     (eager, eager_env), (alg, env) = (make_alg(policy=policy, graph=graph) for graph in (False, True))
-    graph: GraphUpdate = alg._graph_update
     calls: list[str] = []
 
     class Replay:
@@ -258,18 +257,18 @@ def test_the_graphs_are_captured_once_and_again_after_a_load(monkeypatch: pytest
 
         def replay(self) -> None:
             calls.append("replay")
-            graph.step(self.index)
+            alg.mini_batch_step(self.index)
 
-    monkeypatch.setattr(graph, "use_graphs", True)
-    monkeypatch.setattr(graph, "_warm_up", lambda index: calls.append("warm-up") or graph.step(index))
-    monkeypatch.setattr(graph, "_capture", lambda index: calls.append("capture") or Replay(index))
+    monkeypatch.setattr(alg, "use_graphs", True)
+    monkeypatch.setattr(alg, "_warm_up", lambda index: calls.append("warm-up") or alg.mini_batch_step(index))
+    monkeypatch.setattr(alg, "_capture", lambda index: calls.append("capture") or Replay(index))
     train_twice(eager, eager_env)
     train_twice(alg, env)
     assert calls == ["warm-up"] * 3 + ["capture"] + ["replay"] * (17 + 20)
     assert_same_training_state(eager, alg, **TOLERANCES[torch.float32])
     modules = {id(alg.actor): alg.actor, id(alg.critic): alg.critic}
-    assert len(graph.pinned) == 8  # the normalisers' mean, var, std and count
-    assert all(modules[m].get_buffer(name) is buffer for (m, name), buffer in graph.pinned.items())
+    assert len(alg.buffers.pinned) == 8  # the normalisers' mean, var, std and count
+    assert all(modules[m].get_buffer(name) is buffer for (m, name), buffer in alg.buffers.pinned.items())
     assert alg.actor.obs_normalizer.count > 0  # the pinned buffers hold the updated statistics
     buffer = io.BytesIO()
     torch.save(alg.save(), buffer)

@@ -1,9 +1,9 @@
 """The optimiser side of the graph update (:mod:`legged_thermal.learning.graph_update`), without host reads.
 
-:func:`adaptive_learning_rate` is rsl-rl-lib 5.5.1's KL-based schedule on 0-d device tensors (rsl-rl compares
-the KL on the host at every mini-batch); :func:`graph_ready_optimizer` copies an Adam or AdamW into one that
-is fused and capturable and reads its learning rate from such a tensor, so that a CUDA graph can replay its
-step, while its checkpoints stay those of the eager optimiser.
+:func:`graph_ready_optimizer` copies an Adam or AdamW into one that is fused and capturable and reads its
+learning rate from a 0-d device tensor (which rsl-rl's adaptive schedule, on the device in
+:func:`~legged_thermal.learning.rsl_mirror.adaptive_learning_rate`, updates), so that a CUDA graph can replay
+its step, while its checkpoints stay those of the eager optimiser.
 """
 
 from __future__ import annotations
@@ -11,24 +11,6 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-
-LR_MIN, LR_MAX, LR_FACTOR = 1e-5, 1e-2, 1.5
-"""rsl-rl-lib 5.5.1's adaptive schedule: bounds of the rate and its factor per mini-batch."""
-
-
-def adaptive_learning_rate(lr: torch.Tensor, kl_mean: torch.Tensor, desired_kl: float) -> torch.Tensor:
-    """rsl-rl's adaptive learning-rate rule on the device: ``max(1e-5, lr / 1.5)`` when the mean KL exceeds
-    ``2 * desired_kl``, ``min(1e-2, lr * 1.5)`` when it lies in (0, ``desired_kl / 2``), else ``lr``.
-
-    Args:
-        lr: The current rate, 0-d.
-        kl_mean: Mean KL between the sampling and the current policy on the mini-batch, 0-d.
-        desired_kl: The schedule's target KL.
-    """
-    lower = torch.clamp(lr / LR_FACTOR, min=LR_MIN)
-    higher = torch.clamp(lr * LR_FACTOR, max=LR_MAX)
-    grow = (kl_mean < desired_kl / 2.0) & (kl_mean > 0.0)
-    return torch.where(kl_mean > desired_kl * 2.0, lower, torch.where(grow, higher, lr))
 
 
 def graph_ready_optimizer(optimizer: torch.optim.Optimizer, lr: torch.Tensor) -> torch.optim.Optimizer:

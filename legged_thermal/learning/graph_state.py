@@ -1,4 +1,4 @@
-"""What a CUDA graph of Python code needs from the objects it steps (issue 22): their tensors kept in the
+"""What a CUDA graph of Python code needs from the objects it steps: their tensors kept in the
 same memory from step to step, a check that the captured code changed nothing on the host, the modules'
 buffers put back where a graph reads them, and Warp's launches on torch's stream.
 

@@ -12,8 +12,8 @@ Multi-GPU (``WORLD_SIZE > 1``): the encoder's gradients are averaged across rank
 rsl-rl broadcasts from rank 0 at the start of ``learn``. Sinkhorn codes are computed per rank on the local
 mini-batch (HIMLoco does not all-reduce them either).
 
-``graph_update=True`` (``train.ppo.graph_update``) runs the same update as CUDA graphs, with no host read per
-mini-batch (:mod:`legged_thermal.learning.graph_update`); one GPU only.
+The same update as CUDA graphs is a subclass, :class:`~legged_thermal.learning.graph_update.GraphUpdateHIOPPO`
+(``train.ppo.graph_update``).
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ import warnings
 from collections import defaultdict
 from collections.abc import Callable, Generator, Iterable, Iterator
 from itertools import chain
-from typing import TYPE_CHECKING
 
 import torch
 from rsl_rl.algorithms import PPO
@@ -34,10 +33,6 @@ from tensordict import TensorDict
 from torch import nn
 
 from legged_thermal.learning.models import HIO_CODE_KEY, HIO_TARGET_KEY, HIOActor
-
-if TYPE_CHECKING:
-    from legged_thermal.learning.graph_update import GraphUpdate
-
 
 CRITIC_PRE_RESET_KEY = "critic_pre_reset"
 """``extras`` key of the critic observation computed before this step's resets, shape (N, critic_dim)."""
@@ -81,38 +76,6 @@ class HIORolloutStorage(RolloutStorage):
         )
         self.on_mini_batch: Callable[[RolloutStorage.Batch], None] | None = None
         """Called with each mini-batch before PPO sees it."""
-        self.step_index: torch.Tensor | None = None
-        """When set, (1,) long on the device: the row that :meth:`add_transition` writes, in place of
-        ``step`` (the graph rollout: one captured write replayed for every step)."""
-
-    def add_transition(self, transition: RolloutStorage.Transition) -> None:
-        """rsl-rl's ``add_transition``; with :attr:`step_index` set, the same writes at that device row
-        (``step`` still counts the transitions on the host; the caller advances the index)."""
-        index = self.step_index
-        if index is None:
-            super().add_transition(transition)
-            return
-        if self.step >= self.num_transitions_per_env:
-            raise OverflowError(
-                "Rollout buffer overflow! You should call clear() before adding new transitions."
-            )
-        if self.distribution_params is None:
-            self.distribution_params = tuple(
-                torch.zeros(self.num_transitions_per_env, *p.shape, device=self.device)
-                for p in transition.distribution_params  # type: ignore[union-attr]
-            )
-        rows = [(self.observations[key], value) for key, value in transition.observations.items()]
-        rows += [
-            (self.actions, transition.actions),
-            (self.rewards, transition.rewards.view(-1, 1)),  # type: ignore[union-attr]
-            (self.dones, transition.dones.view(-1, 1)),  # type: ignore[union-attr]
-            (self.values, transition.values),
-            (self.actions_log_prob, transition.actions_log_prob.view(-1, 1)),  # type: ignore[union-attr]
-            *zip(self.distribution_params, transition.distribution_params, strict=True),  # type: ignore[arg-type]
-        ]
-        for storage, value in rows:
-            storage.index_copy_(0, index, value.to(storage.dtype).unsqueeze(0))
-        self.step += 1
 
     def mini_batch_generator(
         self, num_mini_batches: int, num_epochs: int = 8
@@ -144,7 +107,6 @@ class HIOPPO(PPO):
         optimizer: str = "adam",
         learning_rate: float = 0.001,
         tf32_update: bool = False,
-        graph_update: bool = False,
         **kwargs,
     ) -> None:
         """Build PPO, then swap in the HIO storage and an optimiser without the encoder.
@@ -156,9 +118,6 @@ class HIOPPO(PPO):
             optimizer: PPO optimiser name (as in rsl-rl).
             learning_rate: PPO learning rate.
             tf32_update: Run the update's float32 matmuls on TF32 tensor cores (see :func:`tf32_matmul`).
-            graph_update: Run the update as CUDA graphs (a
-                :class:`~legged_thermal.learning.graph_update.GraphUpdate`, which replaces both optimisers
-                by graph-ready copies); on a CPU the same code runs eagerly.
             **kwargs: Every other :class:`rsl_rl.algorithms.PPO` argument.
         """
         if not isinstance(actor, HIOActor):
@@ -181,11 +140,6 @@ class HIOPPO(PPO):
         self._hio_updates = 0
         self._last_observations: TensorDict | None = None
         """The last mini-batch's observations, for :meth:`_encoder_drift_kl`."""
-        self._graph_update: GraphUpdate | None = None
-        if graph_update:
-            from legged_thermal.learning.graph_update import GraphUpdate  # it imports this module
-
-            self._graph_update = GraphUpdate(self, self._raw_actor, self._raw_critic)
 
     @property
     def encoder(self) -> nn.Module:
@@ -213,9 +167,6 @@ class HIOPPO(PPO):
 
     def update(self) -> dict[str, float]:
         """PPO update with one encoder step per mini-batch; returns PPO's and the HIO losses."""
-        if self._graph_update is not None:
-            with tf32_matmul(self.tf32_update):
-                return self._graph_update.update()
         self._hio_sums = defaultdict(float)
         self._hio_updates = 0
         with tf32_matmul(self.tf32_update):
@@ -233,13 +184,21 @@ class HIOPPO(PPO):
         distributions on the last mini-batch's recorded encoder output and on the updated encoder's."""
         if self._last_observations is None:
             return 0.0
+        actor, obs = self._raw_actor, self._last_observations
+        with torch.no_grad():
+            latents = actor.get_latent(obs), actor.get_latent(obs.exclude(HIO_CODE_KEY))
+        return float(self.head_kl(*latents))
+
+    def head_kl(self, latent: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
+        """The mean KL between the action distributions of the actor's MLP head on two of its inputs
+        (B, frame_dim + code_dim), 0-d, without gradient."""
         actor = self._raw_actor
         params = []
         with torch.no_grad():
-            for obs in (self._last_observations, self._last_observations.exclude(HIO_CODE_KEY)):
-                actor.distribution.update(actor.mlp(actor.get_latent(obs)))  # type: ignore[union-attr]
+            for mlp_input in (latent, other):
+                actor.distribution.update(actor.mlp(mlp_input))  # type: ignore[union-attr]
                 params.append(tuple(p.clone() for p in actor.output_distribution_params))
-            return float(actor.get_kl_divergence(params[0], params[1]).mean())
+            return actor.get_kl_divergence(params[0], params[1]).mean()
 
     def save(self) -> dict:
         """rsl-rl's dict plus the encoder optimiser state (the encoder weights are in the actor's)."""
@@ -250,8 +209,6 @@ class HIOPPO(PPO):
     def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
         """Load as rsl-rl does; with the optimiser also restore the encoder's optimiser state."""
         load_iteration = super().load(loaded_dict, load_cfg, strict)
-        if isinstance(self.learning_rate, torch.Tensor):  # graph update: the optimiser's rate is a tensor
-            self.learning_rate = float(self.learning_rate)
         if load_cfg is None or load_cfg.get("optimizer"):
             state = loaded_dict.get("hio_optimizer_state_dict")
             if state is not None:
@@ -268,24 +225,29 @@ class HIOPPO(PPO):
 
     def _update_encoder(self, batch: RolloutStorage.Batch) -> None:
         """One encoder step on a mini-batch (called by the storage before PPO's step on it)."""
-        actor = self._raw_actor
+        if self._raw_actor.encoder_follows_ppo_rate:  # HIMLoco: the estimator steps at PPO's adaptive rate
+            for group in self.encoder.optimizer.param_groups:
+                group["lr"] = self.learning_rate
         observations: TensorDict = batch.observations  # type: ignore[assignment]
+        losses = self.encoder_step(observations)
+        for name, value in losses.items():
+            self._hio_sums[name] += value
+        self._hio_updates += 1
+        self._last_observations = observations
+
+    def encoder_step(self, observations: TensorDict) -> dict[str, torch.Tensor]:
+        """One encoder step at the encoder optimiser's rate on a mini-batch's observations (with the
+        :data:`HIO_TARGET_KEY` group); returns its losses as 0-d tensors (see :meth:`HIOEncoder.update`)."""
+        actor = self._raw_actor
         target = observations[HIO_TARGET_KEY]
         with torch.no_grad():
             history = actor.encoder_input(observations)
-        if actor.encoder_follows_ppo_rate:  # HIMLoco: the estimator steps at PPO's adaptive rate
-            for group in actor.encoder.optimizer.param_groups:
-                group["lr"] = self.learning_rate
-        losses = actor.encoder.update(
+        return actor.encoder.update(
             history,
             target[:, : actor.frame_dim],
             target[:, actor.frame_dim : actor.frame_dim + actor.velocity_dim],
             reduce_grads=self._reduce_encoder_gradients if self.is_multi_gpu else None,
         )
-        for name, value in losses.items():
-            self._hio_sums[name] += value
-        self._hio_updates += 1
-        self._last_observations = observations
 
     def _reduce_encoder_gradients(self, params: Iterable[nn.Parameter]) -> None:
         """Average encoder gradients across GPUs, as rsl-rl does for the policy."""

@@ -16,6 +16,8 @@ from legged_thermal.learning.config import SymmetryConfig, TrainConfig
 
 HIO_ACTOR_CLASS = "legged_thermal.learning.models:HIOActor"
 HIO_PPO_CLASS = "legged_thermal.learning.ppo:HIOPPO"
+GRAPH_UPDATE_PPO_CLASS = "legged_thermal.learning.graph_update:GraphUpdateHIOPPO"
+PPO_CLASS = "rsl_rl.algorithms:PPO"
 MIRROR_FUNCTION = "legged_thermal.learning.symmetry:mirror_a1"
 
 
@@ -77,6 +79,14 @@ def symmetry_cfg(cfg: SymmetryConfig) -> dict[str, Any] | None:
     }
 
 
+def algorithm_class(cfg: TrainConfig) -> str:
+    """rsl-rl's ``algorithm.class_name`` for ``cfg``: HIOPPO with the HIO encoder, its graph-update subclass
+    with ``ppo.graph_update``, rsl-rl's PPO without the encoder."""
+    if not cfg.hio.enabled:
+        return PPO_CLASS
+    return GRAPH_UPDATE_PPO_CLASS if cfg.ppo.graph_update else HIO_PPO_CLASS
+
+
 def make_train_cfg(cfg: TrainConfig, layout: ObservationLayout) -> dict[str, Any]:
     """rsl-rl 5.5.1's ``train_cfg`` dict for ``cfg`` and the env's ``layout``: a fresh dict on every call (the
     runner mutates it)."""
@@ -107,8 +117,10 @@ def make_train_cfg(cfg: TrainConfig, layout: ObservationLayout) -> dict[str, Any
             "encoder_max_grad_norm": hio.max_grad_norm,
             "velocity_obs_scale": layout.velocity_obs_scale,
         }
-    # HIOPPO's, not PPO's (TrainConfig allows graph_update only with HIO)
-    not_ppo_kwargs = {"symmetry"} if hio.enabled else {"symmetry", "tf32_update", "graph_update"}
+    # graph_update chooses the class (TrainConfig allows it only with HIO); tf32_update is HIOPPO's
+    not_ppo_kwargs = (
+        {"symmetry", "graph_update"} if hio.enabled else {"symmetry", "graph_update", "tf32_update"}
+    )
     return {
         "run_name": cfg.runner.run_name,
         "num_steps_per_env": cfg.runner.num_steps_per_env,
@@ -117,7 +129,7 @@ def make_train_cfg(cfg: TrainConfig, layout: ObservationLayout) -> dict[str, Any
         "logger": cfg.runner.logger,
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
         "algorithm": {
-            "class_name": HIO_PPO_CLASS if hio.enabled else "rsl_rl.algorithms:PPO",
+            "class_name": algorithm_class(cfg),
             **{k: v for k, v in dataclasses.asdict(cfg.ppo).items() if k not in not_ppo_kwargs},
             "symmetry_cfg": symmetry_cfg(cfg.ppo.symmetry),
         },

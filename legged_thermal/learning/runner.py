@@ -11,12 +11,13 @@ What the runner needs from the environment (an ``rsl_rl.env.VecEnv``): ``num_env
 ``critic`` (N, >= frame_dim + 3: frame, true base velocity in observation units, ...); ``step()`` whose
 extras hold ``time_outs``, ``log`` scalars and, with HIO, ``critic_pre_reset`` (N, critic_dim).
 
-With ``graph_step`` (``env.graph_step``) the rollout is collected as CUDA graphs
-(:class:`~legged_thermal.learning.graph_rollout.GraphRollout`) by :meth:`HIORunner._learn_with_graphs`,
-rsl-rl's loop with that rollout; without it ``learn`` is rsl-rl's own.
+With ``graph_step`` (``env.graph_step``) rsl-rl gets the env wrapped in a
+:class:`~legged_thermal.learning.graph_rollout.GraphStepEnv`, whose steps replay CUDA graphs; ``learn`` is
+rsl-rl's own either way. With ``train.ppo.graph_update`` the config names the algorithm class that updates
+with CUDA graphs (:class:`~legged_thermal.learning.graph_update.GraphUpdateHIOPPO`); the runner does not know.
 
 Iteration numbers: rsl-rl writes ``iter`` = the last *completed* iteration into ``model_<iter>.pt`` but its
-``load`` restarts at that same iteration, running it twice. :class:`HIORunner` keeps the file format and
+``load`` restarts at that same iteration, running it twice. :class:`ResumableRunner` keeps the file format and
 resumes at ``iter + 1``; outside ``learn``, ``current_learning_iteration`` is the next iteration to run.
 """
 
@@ -46,7 +47,7 @@ from legged_thermal.learning.checkpoint import (
 )
 from legged_thermal.learning.config import TrainConfig
 from legged_thermal.learning.export import export_policy
-from legged_thermal.learning.graph_rollout import GraphRollout
+from legged_thermal.learning.graph_rollout import GraphStepEnv
 from legged_thermal.learning.logger import IterationCallback, IterationLogger, TimeBudgetReached
 from legged_thermal.learning.rsl_cfg import make_train_cfg, observation_layout
 
@@ -57,11 +58,12 @@ weight by the full learning rate (measured on the shipped baseline, 64 envs: KL 
 1e-3, 1.41 after 20 encoder steps)."""
 
 
-class HIORunner(OnPolicyRunner):
-    """rsl-rl's ``OnPolicyRunner`` with atomic, self-describing checkpoints, correct resume and an iteration
-    hook (:class:`~legged_thermal.learning.logger.IterationLogger`).
+class ResumableRunner(OnPolicyRunner):
+    """rsl-rl's ``OnPolicyRunner`` with atomic, self-describing checkpoints, correct resume, a time budget
+    that stops with a checkpoint, and an iteration hook
+    (:class:`~legged_thermal.learning.logger.IterationLogger`).
 
-    Works with any actor/algorithm rsl-rl accepts (HIO or plain MLP).
+    Works with any actor and algorithm rsl-rl accepts (HIOPPO, its graph-update subclass, plain PPO).
     """
 
     def __init__(
@@ -89,9 +91,15 @@ class HIORunner(OnPolicyRunner):
             on_iteration: Called after every iteration with rsl-rl's logged scalars (rank 0, with a log_dir).
             console: ``"concise"``, ``"rsl"`` or ``"quiet"`` (see ``RunnerConfig.console``).
             console_keys: Extra scalars on the concise line.
-            graph_step: Collect the rollouts as CUDA graphs (``env.graph_step``; eagerly on a CPU).
+            graph_step: Step the env as CUDA graphs (``env.graph_step``: a
+                :class:`~legged_thermal.learning.graph_rollout.GraphStepEnv`; eagerly on a CPU).
         """
         actor_class = str(train_cfg["actor"]["class_name"])
+        if graph_step:  # the env checks for NaN once per rollout, rsl-rl's check reads the host every step
+            check_nan = bool(train_cfg.get("check_for_nan", True))
+            rollout_steps = int(train_cfg["num_steps_per_env"])
+            env = GraphStepEnv(env, rollout_steps=rollout_steps, check_nan=check_nan)
+            train_cfg["check_for_nan"] = False
         super().__init__(env, train_cfg, log_dir, device)
         self.logger = IterationLogger(
             log_dir=log_dir,
@@ -109,8 +117,6 @@ class HIORunner(OnPolicyRunner):
         obs_dims = {str(key): int(value.shape[-1]) for key, value in self.env.get_observations().items()}
         self.checkpoint_metadata = checkpoint_metadata(obs_dims, actor_class, policy_spec)
         self._in_learn = False
-        self.graph_rollout = GraphRollout(self.alg, self.env, self.logger, self.cfg) if graph_step else None
-        """The graph rollout (``graph_step``), else None: rsl-rl's eager one."""
 
     def learn(
         self, num_learning_iterations: int, init_at_random_ep_len: bool = False, *, max_minutes: float = 0.0
@@ -124,10 +130,7 @@ class HIORunner(OnPolicyRunner):
         self._in_learn = True
         self.logger.deadline = time.monotonic() + 60.0 * max_minutes if max_minutes > 0 else None
         try:
-            if self.graph_rollout is None:
-                super().learn(num_learning_iterations, init_at_random_ep_len)
-            else:
-                self._learn_with_graphs(num_learning_iterations, init_at_random_ep_len)
+            super().learn(num_learning_iterations, init_at_random_ep_len)
         except KeyboardInterrupt:  # Ctrl-C, or SIGTERM turned into one by train.py: keep what is done
             done = self.logger.last_completed
             if done is not None and self.logger.log_dir is not None:
@@ -145,49 +148,6 @@ class HIORunner(OnPolicyRunner):
             self.logger.deadline = None
         # rsl-rl leaves the index of the last iteration run; make it the next one to run again
         self.current_learning_iteration += 1
-
-    def _learn_with_graphs(self, num_learning_iterations: int, init_at_random_ep_len: bool) -> None:
-        """rsl-rl-lib 5.5.1's ``OnPolicyRunner.learn`` with :attr:`graph_rollout` collecting the rollouts: the
-        same loop (random episode lengths, train mode, parameter broadcast, writer; per iteration the
-        rollout, the returns, the update, the log and the periodic checkpoint; the final checkpoint)."""
-        env, alg, logger, rollout = self.env, self.alg, self.logger, self.graph_rollout
-        if init_at_random_ep_len:
-            env.episode_length_buf = torch.randint_like(
-                env.episode_length_buf, high=int(env.max_episode_length)
-            )
-        alg.train_mode()
-        if self.is_distributed:
-            print(f"Synchronizing parameters for rank {self.gpu_global_rank}...")
-            alg.broadcast_parameters()
-        logger.init_logging_writer()
-        start_it = self.current_learning_iteration
-        total_it = start_it + num_learning_iterations
-        for it in range(start_it, total_it):
-            start = time.time()
-            with torch.inference_mode():
-                obs = rollout.collect()
-                stop = time.time()
-                collect_time, start = stop - start, stop
-                alg.compute_returns(obs)
-            loss_dict = alg.update()
-            learn_time = time.time() - start
-            self.current_learning_iteration = it
-            logger.log(
-                it=it,
-                start_it=start_it,
-                total_it=total_it,
-                collect_time=collect_time,
-                learn_time=learn_time,
-                loss_dict=loss_dict,
-                learning_rate=alg.learning_rate,
-                action_std=alg.get_policy().output_std,
-                rnd_weight=None,
-            )
-            if logger.writer is not None and it % self.cfg["save_interval"] == 0:
-                self.save(os.path.join(logger.log_dir, f"model_{it}.pt"))
-        if logger.writer is not None:
-            self.save(os.path.join(logger.log_dir, f"model_{self.current_learning_iteration}.pt"))
-            logger.stop_logging_writer()
 
     def _save_and_stop(self, iteration: int) -> None:
         """Save ``model_<iteration>.pt`` and finish the log writer (a run stopped early)."""
@@ -238,8 +198,6 @@ class HIORunner(OnPolicyRunner):
             )
         if self.alg.load(data, load_cfg, strict):
             self.current_learning_iteration = int(data["iter"]) + 1
-        if self.graph_rollout is not None:
-            self.graph_rollout.drop()  # capture again from the loaded state
         return data["infos"]
 
 
@@ -252,8 +210,8 @@ def make_runner(
     policy_spec: dict[str, Any] | None = None,
     on_iteration: IterationCallback | None = None,
     graph_step: bool | None = None,
-) -> HIORunner:
-    """Seed torch and ``random`` with the task's ``seed`` and build an :class:`HIORunner` for the env's
+) -> ResumableRunner:
+    """Seed torch and ``random`` with the task's ``seed`` and build an :class:`ResumableRunner` for the env's
     :func:`~legged_thermal.learning.rsl_cfg.observation_layout`.
 
     Args:
@@ -263,7 +221,7 @@ def make_runner(
         device: Torch device; defaults to ``env.device``.
         policy_spec: The env's policy spec for checkpoints; defaults to ``env.policy_spec()`` when it exists.
         on_iteration: Per-iteration callback (see :data:`~legged_thermal.learning.logger.IterationCallback`).
-        graph_step: Collect the rollouts as CUDA graphs; defaults to the task's ``env.graph_step``.
+        graph_step: Step the env as CUDA graphs; defaults to the task's ``env.graph_step``.
     """
     torch.manual_seed(env.cfg.seed)
     random.seed(env.cfg.seed)
@@ -272,7 +230,7 @@ def make_runner(
         policy_spec = env.policy_spec()
     if graph_step is None:
         graph_step = bool(getattr(getattr(env.cfg, "env", None), "graph_step", False))
-    return HIORunner(
+    return ResumableRunner(
         env,
         make_train_cfg(cfg, layout),
         None if log_dir is None else str(log_dir),
@@ -297,7 +255,7 @@ class TrainResult:
     """Final checkpoint (None on ranks other than 0)."""
     policy: Path | None
     """Exported ``policy.pt`` (None on ranks other than 0)."""
-    runner: HIORunner = field(repr=False, compare=False)
+    runner: ResumableRunner = field(repr=False, compare=False)
     """The runner, for inspection."""
 
 
