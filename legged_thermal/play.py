@@ -49,6 +49,7 @@ def main(args: argparse.Namespace) -> int:
         run,
     )
     from legged_thermal.progress import SimProgress
+    from legged_thermal.provenance import run_info
     from legged_thermal.resources import resource_path
 
     device = "cpu" if args.backend == "mujoco" else (args.device or default_device())
@@ -138,9 +139,6 @@ def main(args: argparse.Namespace) -> int:
 
         for path in make_plots([mcap], mcap.with_suffix("")):
             print(f"plot: {path}")
-    print(
-        json.dumps(
-            {k: result[k] for k in ("vx_mean", "vx_error_mean", "max_temperature_C", "falls", "tripped")}
-        )
-    )
+    summary = {k: result[k] for k in ("vx_mean", "vx_error_mean", "max_temperature_C", "falls", "tripped")}
+    print(json.dumps({**summary, "run_info": run_info(device, args.seed)}))
     return 0

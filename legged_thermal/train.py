@@ -129,6 +129,17 @@ def export_only(args: argparse.Namespace, cfg: TaskConfig, device: str) -> int:
     return 0
 
 
+def load_noted(path: Path) -> dict:
+    """The checkpoint at ``path`` (on the CPU), after a one-line note if it was rebuilt from an export."""
+    from legged_thermal.learning.checkpoint import load_checkpoint, rebuilt_note
+
+    data = load_checkpoint(path, map_location="cpu")
+    note = rebuilt_note(path, data)
+    if note is not None:
+        print(note)
+    return data
+
+
 def main(args: argparse.Namespace) -> int:
     """Train (or ``--dry-run``) the task of ``args``; returns the exit code.
 
@@ -150,7 +161,7 @@ def main(args: argparse.Namespace) -> int:
         return 0
 
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
-    from legged_thermal.learning.checkpoint import latest_complete_checkpoint, load_checkpoint
+    from legged_thermal.learning.checkpoint import curriculum_start, latest_complete_checkpoint
     from legged_thermal.learning.runner import train
     from legged_thermal.provenance import run_info
     from legged_thermal.telemetry import McapWriter
@@ -172,12 +183,12 @@ def main(args: argparse.Namespace) -> int:
             return 2
     first_iteration = 0
     if resume_from is not None:  # loaded now for a clear error on a missing or corrupt file, before the env
-        first_iteration = int(load_checkpoint(resume_from, map_location="cpu")["iter"]) + 1
+        first_iteration = int(load_noted(resume_from)["iter"]) + 1
         print(f"resuming from {resume_from}")
     curriculum_iteration = first_iteration
-    if init_from is not None:  # the policy has seen the curriculum up to the checkpoint's iteration
-        curriculum_iteration = int(load_checkpoint(init_from, map_location="cpu")["iter"]) + 1
-        print(f"starting from the networks of {init_from}")
+    if init_from is not None:  # a new run (iteration 0) whose curricula go on where the checkpoint's were
+        curriculum_iteration = curriculum_start(load_noted(init_from))
+        print(f"starting from the networks of {init_from} (curricula at iteration {curriculum_iteration})")
     info = run_info(
         device,
         cfg.seed,

@@ -63,6 +63,9 @@ def test_endurance_reports_every_key(exported_policy: Path, capsys: pytest.Captu
         assert key in result, key
     assert len(result["max_temperature_C"]) == 12 and len(result["torque_rms_Nm"]) == 12
     assert result["minutes_to_protection"] is None and result["tripped"] == 0  # 6 s from 35 C
+    assert result["minutes_to_fall"] is None and result["falls"] == 0
+    assert result["minutes_to_fall_per_env"] == [None, None]
+    assert {"git_commit", "device_name", "date", "command"} <= result["run_info"].keys()
     assert result["scenario"]["terrain"] == "flat"
     assert result["vx_first_5min"] is None and result["vx_last_5min"] is None  # shorter than 5 minutes
     assert result["trace"]["walking"] == [2] * 6 and result["scenario"]["joule_scale"] == 1.0
@@ -104,7 +107,7 @@ def test_protection_ends_the_run(exported_policy: Path, capsys: pytest.CaptureFi
         ]
     )
     result = last_json(capsys)
-    assert result["tripped"] == 2
+    assert result["tripped"] == 2 and result["falls"] == 0 and result["minutes_to_fall"] is None
     assert result["minutes_to_protection"] == pytest.approx(0.02 / 60.0, abs=1e-3)
     assert result["walking_minutes_mean"] == 0.0
     # No robot walked a step: statistics without samples are null, never a made-up 0
@@ -294,3 +297,16 @@ def test_thermal_mismatch_runs_draws_and_replots(
     assert exit_status(mismatch_main, [*argv, "--condition", "speed=2"]) == 2
     assert exit_status(endurance_main, [*argv[:2], "--joule-scale", "-1"]) == 2
     assert "--joule-scale: expected a number > 0, got '-1'" in capsys.readouterr().err
+
+
+def test_trips_and_falls_are_counted_apart() -> None:
+    """The median time to protection is over the robots that tripped: in the stored rough-ground run of
+    a1_thermal (9 tripped, 7 fell) it is the 5th of the 9 trips, 8.016 min; a fallen robot is no trip."""
+    from legged_thermal.eval.scenario import lower_median
+
+    stored = json.loads((ROOT / "docs" / "results" / "a1_thermal-endurance-rough.json").read_text())
+    per_env = stored["minutes_to_protection_per_env"]
+    assert sum(m is not None for m in per_env) == stored["tripped"] == 9 and stored["falls"] == 7
+    assert lower_median(per_env) == 8.016
+    assert lower_median([3.0, None, 1.0, 2.0, 4.0]) == 2.0  # the lower middle of an even count
+    assert lower_median([None, None]) is None and lower_median([]) is None

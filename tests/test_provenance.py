@@ -30,3 +30,42 @@ def test_git_is_asked_once_per_process(monkeypatch) -> None:
     asked = len(calls)
     assert 1 <= asked <= 2  # rev-parse, and status unless rev-parse failed
     assert [git_commit(), git_commit()] == [first, first] and len(calls) == asked
+
+
+PROVENANCE_KEYS = {"git_commit", "device_name", "date", "command", "seed", "versions"}
+"""What every result JSON's ``run_info`` records: the commit, the machine, when and how it was made."""
+
+
+def test_a_copy_without_git_records_the_commit_it_is_given(monkeypatch, tmp_path) -> None:
+    """A tree copied without ``.git`` (a cluster's scratch copy) knows no commit unless it is told."""
+    from legged_thermal import provenance
+
+    monkeypatch.setattr(provenance, "REPO_ROOT", tmp_path)
+    monkeypatch.delenv("LEGGED_THERMAL_GIT_COMMIT", raising=False)
+    provenance._checkout_commit.cache_clear()
+    try:
+        assert git_commit() == "unknown"
+        monkeypatch.setenv("LEGGED_THERMAL_GIT_COMMIT", "0123abc")
+        assert git_commit() == "0123abc"
+    finally:
+        provenance._checkout_commit.cache_clear()
+
+
+def test_result_jsons_carry_their_provenance(capsys, monkeypatch) -> None:
+    """The thermal report and the headroom of a stored endurance result, as their ``--json`` lines."""
+    import json
+    from pathlib import Path
+
+    from legged_thermal.eval import headroom
+    from legged_thermal.thermal.__main__ import main as thermal_report
+
+    monkeypatch.setattr("sys.argv", ["thermal", "--json"])
+    thermal_report(["--json"])
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    endurance = Path(__file__).resolve().parent.parent / "docs" / "results" / "a1_baseline-endurance.json"
+    headroom.main([str(endurance), "--minutes", "10", "--json"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for info in (report["run_info"], result["run_info"]):
+        assert info.keys() >= PROVENANCE_KEYS
+        assert info["device_name"].startswith("cpu") and info["command"] == "thermal --json"
+        assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00", info["date"]), info["date"]

@@ -15,7 +15,13 @@ from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import TASKS
 from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path
 from legged_thermal.learning import rebuild
-from legged_thermal.learning.checkpoint import SpecMismatchError, load_checkpoint
+from legged_thermal.learning.checkpoint import (
+    METADATA_KEY,
+    SpecMismatchError,
+    curriculum_start,
+    load_checkpoint,
+    rebuilt_note,
+)
 from legged_thermal.learning.runner import INIT_FROM_LOAD_CFG, make_runner
 from legged_thermal.resources import default_policy, resource_path, shipped_policy
 
@@ -76,7 +82,18 @@ def test_a_checkpoint_rebuilt_from_the_thermal_export_acts_as_the_export(tmp_pat
         ["--policy", str(shipped_policy("a1_thermal")), "--donor", str(donor_path), "--out", str(out)]
     )
     donor, rebuilt = load_checkpoint(donor_path, map_location="cpu"), load_checkpoint(out)
-    assert rebuilt["iter"] == donor["iter"]
+    # Its own record: the export's task, no iterations of its own, where its parts came from
+    assert rebuilt["iter"] == 0 and rebuilt[METADATA_KEY]["spec"]["task"] == "a1_thermal"
+    assert rebuilt[METADATA_KEY]["rebuilt_from"] == {
+        "policy": str(shipped_policy("a1_thermal")),
+        "donor": str(donor_path),
+        "donor_task": "a1_baseline",
+        "donor_iteration": donor["iter"],
+        "std": None,
+    }
+    assert curriculum_start(rebuilt) == 0 and curriculum_start(donor) == donor["iter"] + 1
+    assert rebuilt_note(out, rebuilt).startswith(f"note: {out} is rebuilt from the export")
+    assert rebuilt_note(donor_path, donor) is None
     for key, value in donor["critic_state_dict"].items():
         assert torch.equal(rebuilt["critic_state_dict"][key], value), key
     env, actor = _thermal_task_actor_from(out)
@@ -90,6 +107,20 @@ def test_a_checkpoint_rebuilt_from_the_thermal_export_acts_as_the_export(tmp_pat
     assert torch.equal(noisy["actor_state_dict"]["distribution.std_param"], torch.full((12,), 0.3))
     with pytest.raises(ValueError, match="std must be a positive"):
         rebuild.rebuild_checkpoint(shipped_policy("a1_thermal"), donor, std=0.0)
+
+
+@pytest.mark.parametrize("name", ["a1_thermal", "a1_thermal_adaptive"])
+def test_the_shipped_rebuilt_checkpoints_say_so(name: str) -> None:
+    """The thermal policies' checkpoints are rebuilt (docs/RESULTS.md, "Shipped policies"): they name their
+    own task, no iterations and the baseline they took the critic from, so a fine-tune starts the curricula
+    at 0."""
+    data = load_checkpoint(resource_path("policies", name, "checkpoint.pt"), map_location="cpu")
+    source = data[METADATA_KEY]["rebuilt_from"]
+    assert data[METADATA_KEY]["spec"]["task"] == name and data["iter"] == 0 and curriculum_start(data) == 0
+    assert source["policy"] == f"resources/policies/{name}/policy.pt"
+    assert source["donor_task"] == "a1_baseline"
+    baseline = load_checkpoint(resource_path("policies", "a1_baseline", "checkpoint.pt"), map_location="cpu")
+    assert "rebuilt_from" not in baseline[METADATA_KEY] and source["donor_iteration"] == baseline["iter"]
 
 
 def test_rebuilding_from_an_export_for_other_observations_names_the_difference(tmp_path: Path) -> None:

@@ -90,6 +90,29 @@ def test_resume_continues_the_latest_checkpoint(tmp_path: Path) -> None:
     assert "starting from the networks of" in thermal.stdout and "it     0/1" in thermal.stdout
     spec = json.loads((tmp_path / "a1_thermal" / "t" / "exported" / "policy.json").read_text())
     assert spec["task"] == "a1_thermal"
+    # The iteration count starts at 0; the curricula go on after the baseline's 181 iterations (0-180)
+    assert "(curricula at iteration 181)" in thermal.stdout and "note:" not in thermal.stdout
+    assert curriculum_logged(tmp_path / "a1_thermal" / "t") == pytest.approx(181 * 8 / 4800, abs=0.01)
+
+
+def curriculum_logged(run: Path) -> float:
+    """The randomisation curriculum's progress logged for the run's first iteration."""
+    return read_mcap(run / "train.mcap")["/train/scalars"][0][1]["randomisation/curriculum"]
+
+
+def test_init_from_a_rebuilt_checkpoint_starts_the_curricula(tmp_path: Path) -> None:
+    """The shipped a1_thermal's checkpoint is rebuilt from its export: a run from it says so and starts the
+    task's curricula at their start (randomisation ranges nominal, the barrier's ramp ahead)."""
+    shipped = ROOT / "resources" / "policies" / "a1_thermal" / "checkpoint.pt"
+    result = train(
+        "--task", "a1_thermal", "--max-iterations", "1", "--init-from", str(shipped), "--run-name", "t",
+        "--log-root", str(tmp_path),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    notes = [line for line in result.stdout.splitlines() if line.startswith("note:")]
+    assert len(notes) == 1 and "rebuilt from the export" in notes[0], result.stdout[-3000:]
+    assert "(curricula at iteration 0)" in result.stdout and "it     0/1" in result.stdout
+    assert curriculum_logged(tmp_path / "a1_thermal" / "t") < 8 / 4800 + 1e-6
 
 
 def test_missing_checkpoint_is_a_clear_error(tmp_path: Path) -> None:

@@ -115,7 +115,9 @@ def main(argv: list[str] | None = None) -> None:
     report = build_report(args.params)
     _print_report(report)
     if args.json:
-        print(json.dumps(report, allow_nan=False))
+        from legged_thermal.provenance import run_info
+
+        print(json.dumps({**report, "run_info": run_info("cpu")}, allow_nan=False))
 
 
 if __name__ == "__main__":

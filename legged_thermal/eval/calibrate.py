@@ -175,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     from legged_thermal.device import default_device
+    from legged_thermal.provenance import run_info
     from legged_thermal.thermal.params import default_params_path
 
     device = args.device or default_device()
@@ -226,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
             "init_temp_C": args.init_temp,
             "num_envs": args.num_envs,
         },
+        "run_info": run_info(device, scenario.seed),
     }
     print(f"calibrated Joule coefficient: {result['joule_coeff']} W/Nm^2 for {args.target_minutes:g} min")
     if args.write and k is not None:

@@ -176,10 +176,14 @@ def evaluate(
 
 def summary_line(result: dict[str, Any]) -> str:
     """One line of an :func:`evaluate` result: protection, falls, hottest motor, tracking."""
-    mtp = result["minutes_to_protection"]
+    n = result["num_envs"]
+
+    def stopped(count: int, median: float | None) -> str:
+        return f"{count}/{n}" + ("" if median is None else f" (median {median} min)")
+
     return (
-        f"minutes to protection (median): {mtp if mtp is not None else 'none within the run'}; "
-        f"tripped {result['tripped']}/{result['num_envs']}, falls {result['falls']}, "
+        f"tripped protection {stopped(result['tripped'], result['minutes_to_protection'])}, "
+        f"fell {stopped(result['falls'], result['minutes_to_fall'])}, "
         f"hottest {result['hottest_motor']}, "
         f"v_x {_number(result['vx_mean'])} m/s (error {_number(result['vx_error_mean'])})"
     )

@@ -79,6 +79,7 @@ def torque_headroom(
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
+    from legged_thermal.provenance import run_info
     from legged_thermal.thermal import load_thermal_params
 
     p = ArgumentParser(description=__doc__.splitlines()[0])
@@ -114,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         text = [f"{m:12.2f}" if m is not None else f"{'> ' + format(args.minutes, 'g'):>12}" for m in cells]
         print(f"  {f:>5}  {text[0]}  {text[1]}")
     if args.json:
-        print(json.dumps({"source": str(args.endurance_json), "t_protect_C": t_protect, **headroom}))
+        result = {"source": str(args.endurance_json), "t_protect_C": t_protect, **headroom}
+        print(json.dumps({**result, "run_info": run_info("cpu")}))
     return 0
 
 

@@ -342,7 +342,7 @@ class Tally:
         """Hottest temperature of each motor while walking [C]."""
         self.steps, self.vx, self.height, self.pitch = zeros(), zeros(), zeros(), zeros()
         self.vx_abs_err, self.vx_abs_err_instant = zeros(), zeros()
-        self.tau_sq = zeros(12)
+        self.tau_sq = zeros(len(env.sim.joint_names))
         self.vx_window = zeros(WINDOW_STEPS)
         """Forward velocity of the last WINDOW_STEPS steps, a ring buffer [m/s]."""
         self.timeline = Timeline(self.num_steps, env.dt, dev)
@@ -436,15 +436,23 @@ def run(
     return summarise(tally)
 
 
+def lower_median(values: list[float | None]) -> float | None:
+    """The median of the values that are not None (the lower middle one for an even count), or None when
+    there are none: a robot that did not trip (or fall) gives no time to count."""
+    ranked = sorted(v for v in values if v is not None)
+    return ranked[(len(ranked) - 1) // 2] if ranked else None
+
+
 def summarise(tally: Tally) -> dict[str, Any]:
     """The result: times to protection, temperatures, tracking, torques and posture while walking.
 
-    Keys: ``minutes_to_protection`` (median over envs, a robot that never tripped counting as longer than
-    the run; null when the median robot did not trip), ``minutes_to_protection_per_env`` (null where it
-    did not trip), ``tripped``, ``falls``, ``hottest_motor``, ``max_temperature_C`` per motor,
-    ``vx_mean``, ``vx_error_mean`` [m/s] (mean |v_x^cmd - v_x| of the 1 s moving average of v_x, so the
-    velocity swing within a stride is not counted as error), ``vx_error_instant_mean`` (the same of the
-    raw v_x), ``torque_rms_Nm`` per joint,
+    Keys: ``minutes_to_protection`` (the median over the robots that tripped protection, the lower
+    middle one for an even count; null when none tripped: read it with ``tripped``),
+    ``minutes_to_protection_per_env`` (null where it did not trip), ``tripped``, ``minutes_to_fall``,
+    ``minutes_to_fall_per_env`` and ``falls`` (the same of the robots that fell), ``hottest_motor``,
+    ``max_temperature_C`` per motor, ``vx_mean``, ``vx_error_mean`` [m/s] (mean |v_x^cmd - v_x| of the
+    1 s moving average of v_x, so the velocity swing within a stride is not counted as error),
+    ``vx_error_instant_mean`` (the same of the raw v_x), ``torque_rms_Nm`` per joint,
     ``base_height_mean_m``, ``pitch_mean_rad`` (positive = nose down), ``samples`` (robot-steps behind the
     statistics over the walking time: 0 when no robot walked past the warm-up, and then those are null),
     ``nonfinite_resets`` (robots stopped because their simulation became non-finite and the env restarted
@@ -455,10 +463,9 @@ def summarise(tally: Tally) -> dict[str, Any]:
 
     env, scenario, tripped = tally.env, tally.scenario, tally.tripped
     names = list(env.sim.joint_names)
-    minutes = (tally.stop_step.double() * env.dt / 60.0).cpu()
-    per_env = [float(m) if bool(t) else None for m, t in zip(minutes, tripped.cpu(), strict=True)]
-    ranked = sorted(float(m) if bool(t) else math.inf for m, t in zip(minutes, tripped.cpu(), strict=True))
-    median = ranked[(len(ranked) - 1) // 2]
+    minutes = [round(m, 3) for m in (tally.stop_step.double() * env.dt / 60.0).cpu().tolist()]
+    trip_minutes = [m if t else None for m, t in zip(minutes, tripped.cpu().tolist(), strict=True)]
+    fall_minutes = [m if f else None for m, f in zip(minutes, tally.fell.cpu().tolist(), strict=True)]
     samples = float(tally.steps.sum())
 
     def mean(total: Any, digits: int) -> float | None:
@@ -469,9 +476,11 @@ def summarise(tally: Tally) -> dict[str, Any]:
     hottest = names[int(torch.argmax(tally.max_temperature.mean(dim=0)))]
     tau_sq = tally.tau_sq.sum(dim=0).cpu()
     return {
-        "minutes_to_protection": None if math.isinf(median) else round(median, 3),
-        "minutes_to_protection_per_env": [None if m is None else round(m, 3) for m in per_env],
+        "minutes_to_protection": lower_median(trip_minutes),
+        "minutes_to_protection_per_env": trip_minutes,
         "tripped": int(tripped.sum()),
+        "minutes_to_fall": lower_median(fall_minutes),
+        "minutes_to_fall_per_env": fall_minutes,
         "falls": int(tally.fell.sum()),
         "num_envs": env.num_envs,
         "minutes": scenario.minutes,

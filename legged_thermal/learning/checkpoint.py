@@ -1,11 +1,11 @@
 """Checkpoint files: atomic writes, loading with clear errors, and comparison of policy specs.
 
 A checkpoint is rsl-rl's dict (``actor_state_dict``, ``critic_state_dict``, ``optimizer_state_dict``,
-``iter``,
-``infos``, plus ``hio_optimizer_state_dict`` from HIOPPO) with one more key, ``legged_thermal``, describing
-the model: ``format_version``, ``obs_dims`` (group -> size), ``actor_class`` and the environment's policy
-``spec``. :func:`load_checkpoint` compares that block with what the caller expects before any state dict is
-loaded, so a mismatch names what differs instead of failing deep inside ``load_state_dict``.
+``iter``, ``infos``, plus ``hio_optimizer_state_dict`` from HIOPPO) with one more key, ``legged_thermal``,
+describing the model: ``format_version``, ``obs_dims`` (group -> size), ``actor_class``, the environment's
+policy ``spec`` and, in a checkpoint rebuilt from an export (:mod:`legged_thermal.learning.rebuild`),
+``rebuilt_from``. :func:`load_checkpoint` compares that block with what the caller expects before any state
+dict is loaded, so a mismatch names what differs instead of failing deep inside ``load_state_dict``.
 """
 
 from __future__ import annotations
@@ -174,6 +174,27 @@ def load_checkpoint(
                 + "\n  ".join(differences)
             )
     return data
+
+
+def curriculum_start(data: dict[str, Any]) -> int:
+    """The iteration at which a run started from checkpoint ``data`` (``--init-from``) begins the curricula:
+    the one after the checkpoint's last (``iter`` + 1; the policy has trained through the curricula that
+    far), or 0 for a checkpoint rebuilt from an export, which has no training of its own."""
+    if "rebuilt_from" in data[METADATA_KEY]:
+        return 0
+    return int(data["iter"]) + 1
+
+
+def rebuilt_note(path: str | os.PathLike, data: dict[str, Any]) -> str | None:
+    """A one-line note that the checkpoint ``data`` read from ``path`` was rebuilt from an export, or None."""
+    source = data[METADATA_KEY].get("rebuilt_from")
+    if source is None:
+        return None
+    return (
+        f"note: {path} is rebuilt from the export {source['policy']} (its actor and encoder; the critic, "
+        f"action noise and optimisers from {source['donor']}, {source['donor_task']} iteration "
+        f"{source['donor_iteration']}): it has no training iterations of its own"
+    )
 
 
 def check_archive(path: str | os.PathLike) -> None:

@@ -8,9 +8,13 @@ An export (:func:`~legged_thermal.learning.export.export_policy`) keeps the acto
 the observation normaliser, the HIO history encoder and the MLP head. Those come from the export; everything
 else comes from the donor, a checkpoint of the same model for the same observations: the critic, the action
 noise (``distribution.std_param``, or ``--std``), the encoder's training-only parts (target network and
-prototypes), both optimisers' states and the iteration count (which ``--init-from`` continues the
-randomisation curriculum from). The critic then values the donor's rewards, not the new task's, until the
-first updates have fitted it.
+prototypes) and both optimisers' states. The critic then values the donor's rewards, not the new task's,
+until the first updates have fitted it.
+
+The rebuilt checkpoint is its own: its spec names the export's task, its ``iter`` is 0 and its
+``legged_thermal`` block records ``rebuilt_from`` (the export, the donor, the donor's task and iteration and
+the action noise), so that a run started from it (``--init-from``) begins the task's curricula at their
+start rather than at the donor's iteration (:func:`~legged_thermal.learning.checkpoint.curriculum_start`).
 """
 
 from __future__ import annotations
@@ -44,7 +48,11 @@ def _actor_key(export_key: str) -> str:
 
 
 def rebuild_checkpoint(
-    policy_path: str | os.PathLike, donor: dict[str, Any], std: float | None = None
+    policy_path: str | os.PathLike,
+    donor: dict[str, Any],
+    std: float | None = None,
+    *,
+    donor_path: str | None = None,
 ) -> dict[str, Any]:
     """The donor checkpoint with the exported policy's actor parameters (a new dict; ``donor`` is unchanged).
 
@@ -53,6 +61,7 @@ def rebuild_checkpoint(
         donor: A checkpoint dict (:func:`~legged_thermal.learning.checkpoint.load_checkpoint`) of the same
             model for the same observations.
         std: Action noise for every joint instead of the donor's (a positive number), or None.
+        donor_path: Where the donor was read from, for ``rebuilt_from`` (None: not recorded).
 
     Raises:
         SpecMismatchError: The export's ``policy.json`` differs from the donor's spec in the observation
@@ -63,7 +72,7 @@ def rebuild_checkpoint(
     if std is not None and not std > 0:
         raise ValueError(f"std must be a positive action noise, got {std}")
     donor_spec = donor[METADATA_KEY].get("spec", {})
-    module, _ = load_exported_policy(
+    module, export_spec = load_exported_policy(
         policy_path, {key: donor_spec[key] for key in REQUIRED_SPEC_KEYS if key in donor_spec}
     )
     exported = module.state_dict()
@@ -80,7 +89,18 @@ def rebuild_checkpoint(
         actor[target] = value.to(actor[target].dtype).clone()
     if std is not None:
         actor["distribution.std_param"] = torch.full_like(actor["distribution.std_param"], std)
-    rebuilt["infos"] = {"rebuilt_from": str(policy_path), "parameters_from_export": sorted(exported)}
+    rebuilt["iter"] = 0
+    rebuilt["infos"] = {"parameters_from_export": sorted(exported)}
+    meta = rebuilt[METADATA_KEY]
+    if "spec" in meta:
+        meta["spec"]["task"] = export_spec.get("task", donor_spec.get("task"))
+    meta["rebuilt_from"] = {
+        "policy": str(policy_path),
+        "donor": donor_path,
+        "donor_task": donor_spec.get("task"),
+        "donor_iteration": int(donor["iter"]),
+        "std": std,
+    }
     return rebuilt
 
 
@@ -96,7 +116,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     donor = load_checkpoint(args.donor, map_location="cpu")
-    out = save_checkpoint(args.out, rebuild_checkpoint(args.policy, donor, std=args.std))
+    rebuilt = rebuild_checkpoint(args.policy, donor, std=args.std, donor_path=args.donor)
+    out = save_checkpoint(args.out, rebuilt)
     print(f"wrote {out}: actor from {args.policy}, the rest from {args.donor}")
 
 
