@@ -39,9 +39,10 @@ from legged_thermal.sim import make_sim
 from legged_thermal.sim.rotations import quat_rotate_inverse
 from legged_thermal.thermal import ThermalNetwork, load_thermal_params
 
-FRAME_DIM = 57
 JOINT_GROUPS = ("joint_pos", "joint_vel", "motor_temperature", "last_action")
+"""The blocks of o_t with one entry per joint."""
 BLOCK_AXES = {"command": ("vx", "vy", "yaw_rate")}
+"""Entry names of the 3-entry blocks that are not x, y, z."""
 
 
 def frame_layout(joint_names: list[str]) -> list[tuple[str, int]]:
@@ -71,8 +72,13 @@ class A1ThermalEnv(VecEnv):
         self.cfg = cfg
         env_cfg = cfg.env
         self.num_envs = num_envs or env_cfg.num_envs
-        self.num_actions = 12
         self.sim = make_sim(backend, cfg.sim, self.num_envs, device, seed=cfg.seed)
+        self.num_joints = len(self.sim.joint_names)
+        self.num_actions = self.num_joints
+        self.frame_blocks = frame_layout(self.sim.joint_names)
+        """(name, size) of each block of o_t."""
+        self.frame_dim = sum(size for _, size in self.frame_blocks)
+        """Entries of o_t (57 for the A1)."""
         self.device = self.sim.device
         self.dt = cfg.sim.control_dt
         self.max_episode_length = math.ceil(env_cfg.episode_length_s / self.dt)
@@ -93,29 +99,31 @@ class A1ThermalEnv(VecEnv):
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(cfg.seed)
 
-        n, dev = self.num_envs, self.device
+        n, dev, joints = self.num_envs, self.device, self.num_joints
         self.all_envs = torch.ones(n, dtype=torch.bool, device=dev)
         """(N,) bool mask selecting every env."""
         self.default_joint_pos = self.sim.default_joint_pos.to(dev)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.common_step_counter = 0
         """Control steps taken by every env since the start of training (drives the curriculum)."""
-        self.actions = torch.zeros(n, 12, device=dev)
+        self.actions = torch.zeros(n, joints, device=dev)
         self.joint_targets = self.default_joint_pos.repeat(n, 1)
-        self.prev_actions = torch.zeros(n, 12, device=dev)
-        self.prev_prev_actions = torch.zeros(n, 12, device=dev)
-        self.last_joint_vel = torch.zeros(n, 12, device=dev)
+        self.prev_actions = torch.zeros(n, joints, device=dev)
+        self.prev_prev_actions = torch.zeros(n, joints, device=dev)
+        self.last_joint_vel = torch.zeros(n, joints, device=dev)
         self.foot_air_time = torch.zeros(n, 4, device=dev)
         self.last_foot_contact = torch.zeros(n, 4, dtype=torch.bool, device=dev)
         self.commands = torch.zeros(n, 3, device=dev)
-        self.reported_temperature = torch.zeros(n, 12, device=dev)
-        self.history = torch.zeros(n, env_cfg.observations.history_length, FRAME_DIM, device=dev)
+        self.reported_temperature = torch.zeros(n, joints, device=dev)
+        self.history = torch.zeros(n, env_cfg.observations.history_length, self.frame_dim, device=dev)
         # State written by the randomisation terms (nominal values when a term is disabled).
         self.payload_mass = torch.zeros(n, device=dev)
         self.com_offset = torch.zeros(n, 3, device=dev)
         self.external_force = torch.zeros(n, 3, device=dev)
         self.reset_joint_pos = self.default_joint_pos.repeat(n, 1)
-        self.reset_motor_temperature = torch.full((n, 12), env_cfg.thermal.initial_temperature, device=dev)
+        self.reset_motor_temperature = torch.full(
+            (n, joints), env_cfg.thermal.initial_temperature, device=dev
+        )
         self.reset_ambient = torch.full((n,), env_cfg.thermal.ambient, device=dev)
 
         self._scales = self._frame_scales()
@@ -144,10 +152,10 @@ class A1ThermalEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """One control step; see the module docstring.
 
-        It is :meth:`apply_actions`, the simulator's step, :meth:`read_physics`, :meth:`advance_clocks`
-        and :meth:`finish_step` in turn: the pieces that :mod:`legged_thermal.learning.graph_rollout`
-        captures as CUDA graphs (all but the simulator's, which has its own graph, and the clocks, which
-        run on the host).
+        It is :meth:`apply_actions`, the simulator's step, :meth:`read_physics` (the non-finite worlds,
+        :meth:`step_thermal` and the episode clocks), :meth:`advance_clocks` and :meth:`finish_step` in
+        turn: the pieces that :mod:`legged_thermal.learning.graph_rollout` captures as CUDA graphs (all but
+        the simulator's, which has its own graph, and the clocks, which run on the host).
         """
         self.apply_actions(actions)
         self.sim.step(self.joint_targets)
@@ -164,13 +172,24 @@ class A1ThermalEnv(VecEnv):
         self.joint_targets = self.default_joint_pos + env_cfg.action_scale * self.actions
 
     def read_physics(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """After the simulator's step: the thermal network's step and the episode clocks of the envs
-        (device work only). Returns (motor temperature, dT/dt, non-finite worlds) for :meth:`finish_step`."""
+        """The device work right after the simulator's step: keep its non-finite worlds, :meth:`step_thermal`
+        and count the step in every episode. Returns (motor temperature, dT/dt, non-finite worlds) for
+        :meth:`finish_step`."""
         nonfinite = self.sim.nonfinite.clone()  # the simulator's buffer, overwritten by the next step
-        temperature, dTdt = self.thermal.step(self.sim.torque_rms, torch.abs(self.sim.joint_vel))
-        self._update_reported_temperature(temperature)
+        temperature, dTdt = self.step_thermal()
         self.episode_length_buf += 1
         return temperature, dTdt, nonfinite
+
+    def step_thermal(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step of the thermal network, driven by the simulator's RMS torques and joint speeds of the
+        control step just simulated, and the robots' temperature reading after it.
+
+        Returns:
+            Motor temperature [C] and its rate dT/dt [K/s], (N, joints) each.
+        """
+        temperature, dTdt = self.thermal.step(self.sim.torque_rms, torch.abs(self.sim.joint_vel))
+        self._update_reported_temperature(temperature)
+        return temperature, dTdt
 
     def advance_clocks(self) -> None:
         """The host's part of a step: the step counter, the curricula that follow it and the interval
@@ -351,9 +370,10 @@ class A1ThermalEnv(VecEnv):
     # ----------------------------------------------------------------------------------------- observations
 
     def _per_entry(self, values: dict[str, float | list[float]]) -> torch.Tensor:
-        """A (57,) tensor of o_t from per-block values (one number or one per entry; 0 for absent blocks)."""
+        """A (frame_dim,) tensor of o_t from per-block values (one number or one per entry; 0 for absent
+        blocks)."""
         blocks = []
-        for block, size in frame_layout(self.sim.joint_names):
+        for block, size in self.frame_blocks:
             value = values.get(block, 0.0)
             blocks.append(torch.tensor(value) if isinstance(value, list) else torch.full((size,), value))
         return torch.cat(blocks).float().to(self.device)
@@ -385,7 +405,7 @@ class A1ThermalEnv(VecEnv):
         return self._per_entry(noise if o.noise else {})
 
     def _frame(self) -> torch.Tensor:
-        """o_t (N, 57) from the current state, scaled, with sensor noise."""
+        """o_t (N, frame_dim) from the current state, scaled, with sensor noise."""
         sim = self.sim
         quantum = self.cfg.env.observations.temperature_quantum
         temperature = self.reported_temperature
@@ -446,20 +466,20 @@ class A1ThermalEnv(VecEnv):
         offset, scale = self._scales
         names = [
             f"{block}/{entry}"
-            for block, size in frame_layout(self.sim.joint_names)
-            for entry in (self.sim.joint_names if size == 12 else BLOCK_AXES.get(block, ("x", "y", "z")))
+            for block, _ in self.frame_blocks
+            for entry in (
+                self.sim.joint_names if block in JOINT_GROUPS else BLOCK_AXES.get(block, ("x", "y", "z"))
+            )
         ]
         sim_cfg = self.cfg.sim
         return {
             "task": self.cfg.task,
-            "obs_frame_dim": FRAME_DIM,
+            "obs_frame_dim": self.frame_dim,
             "history_length": self.cfg.env.observations.history_length,
             "history_order": "newest_first",
             "num_actions": self.num_actions,
             "obs_names": names,
-            "obs_layout": [
-                {"name": block, "size": size} for block, size in frame_layout(self.sim.joint_names)
-            ],
+            "obs_layout": [{"name": block, "size": size} for block, size in self.frame_blocks],
             "obs_offset": offset.tolist(),
             "obs_scale": scale.tolist(),
             "command_units": ["m/s", "m/s", "rad/s"],
