@@ -4,15 +4,12 @@ simulator world's state made non-finite, and an entry point's exit status."""
 from __future__ import annotations
 
 import functools
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))  # fault trials, bad-input table
 import fault_trials
+import pytest
 
 
 @functools.cache
@@ -62,7 +59,7 @@ def read_scenes() -> Callable[[Path, str], list[tuple[float, Any]]]:
 @pytest.fixture
 def poison_world() -> Callable[[Any, int], None]:
     """``poison_world(sim, env_id)``: put a NaN in a joint speed and an inf in the trunk position of one
-    world of a simulator (either backend), as a solver blow-up would (``scripts/fault_trials.py``)."""
+    world of a simulator (either backend), as a solver blow-up would (``tests/fault_trials.py``)."""
     return fault_trials.poison
 
 

@@ -1,11 +1,11 @@
-"""Every bad input of ``scripts/bad_input_table.py`` at every entry point gets exit status 2 and one line
+"""Every bad input of ``tests/bad_input_table.py`` at every entry point gets exit status 2 and one line
 naming the value, without a traceback; docs/BAD_INPUT.md shows exactly these answers."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import bad_input_table  # scripts/, put on the path by conftest.py
+import bad_input_table
 import pytest
 
 CASES = bad_input_table.CASES
@@ -33,5 +33,5 @@ def test_bad_input_gets_one_line_naming_it(index: int, answered: list) -> None:
 def test_the_documented_table_is_what_the_code_answers(answered: list) -> None:
     doc = Path(bad_input_table.DOC).read_text()
     assert bad_input_table.documented_rows(doc) == bad_input_table.table(answered), (
-        "docs/BAD_INPUT.md is stale: python scripts/bad_input_table.py"
+        "docs/BAD_INPUT.md is stale: python tests/bad_input_table.py"
     )

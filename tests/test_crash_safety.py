@@ -7,7 +7,7 @@ from __future__ import annotations
 import random
 from pathlib import Path
 
-import fault_trials  # scripts/, put on the path by conftest.py
+import fault_trials
 import pytest
 import torch
 

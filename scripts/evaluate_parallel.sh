@@ -1,27 +1,30 @@
 #!/usr/bin/env bash
-# Evaluate exported policies on the device machine's CPU cores, side by side, while its GPU trains:
+# Evaluate exported policies on this host's CPU cores, side by side (e.g. while its GPU trains):
 #
-#   bash scripts/device/evaluate.sh [--jobs N] [--limit S] LABEL=POLICY... [-- EVALUATION...]
+#   bash scripts/evaluate_parallel.sh [--out DIR] [--jobs N] [--limit S] LABEL=POLICY... [-- EVALUATION...]
 #
-# POLICY is an exported policy.pt (e.g. $RUNS/a1_thermal/rob1/exported/policy.pt) or a shipped policy's
+# POLICY is an exported policy.pt (e.g. logs/a1_thermal/rob1/exported/policy.pt) or a shipped policy's
 # name. EVALUATION picks what runs for every policy (default: flat rough robustness):
 #   flat        the 30-minute endurance scenario (1 m/s, 3 kg, 16 robots)  -> LABEL-endurance.json
 #   rough       the same on the rough ground (--terrain rough)             -> LABEL-endurance-rough.json
 #   robustness  the robustness table in three groups of conditions         -> LABEL-robustness-K.json
 #   sim2sim     30 minutes on MuJoCo Menagerie's A1                        -> LABEL-sim2sim.json
-#   mismatch    issue 26's five thermal conditions, one job each           -> LABEL-mismatch-K.json
+#   mismatch    the five thermal conditions of the mismatch evaluation     -> LABEL-mismatch-K.json
+#               (nominal, Joule x 0.7, 1.3, 1.5, ambient 35 C), one job each
 # Every job is plain MuJoCo on one thread (OMP_NUM_THREADS=1), N at a time (default: the cores less 4,
-# which the training runs beside it keep), each cut off after S seconds (default 540, so that a 10-minute
-# call still packs). The JSON lines, and each job's console as LABEL-JOB.log, are packed into
-# $OUT/eval.tar.gz. Exit status 2 for bad arguments.
+# which training runs beside it keep), each cut off after S seconds (default: no limit). Each job's JSON
+# line goes to DIR/NAME.json and its console to DIR/NAME.log (default DIR logs/eval_parallel); a job that
+# fails or runs out of time leaves only its log. Paths are relative to the project root. Exit status 2
+# for bad arguments.
 set -euo pipefail
-cd "$(dirname "$0")/../.."
-usage="usage: bash scripts/device/evaluate.sh [--jobs N] [--limit S] LABEL=POLICY... [-- flat|rough|robustness|sim2sim|mismatch ...]"
-bad() { echo "evaluate.sh: $1" >&2; echo "$usage" >&2; exit 2; }
+cd "$(dirname "$0")/.."
+usage="usage: bash scripts/evaluate_parallel.sh [--out DIR] [--jobs N] [--limit S] LABEL=POLICY... [-- flat|rough|robustness|sim2sim|mismatch ...]"
+bad() { echo "evaluate_parallel.sh: $1" >&2; echo "$usage" >&2; exit 2; }
 
-jobs=$(( $(nproc) > 5 ? $(nproc) - 4 : 1 )) limit=540
+out=logs/eval_parallel jobs=$(( $(nproc) > 5 ? $(nproc) - 4 : 1 )) limit=0
 while [ $# -gt 0 ]; do
   case $1 in
+    --out) [ $# -ge 2 ] || bad "--out needs a folder"; out=$2; shift 2 ;;
     --jobs) [ $# -ge 2 ] || bad "--jobs needs a number"; jobs=$2; shift 2 ;;
     --limit) [ $# -ge 2 ] || bad "--limit needs seconds"; limit=$2; shift 2 ;;
     -h|--help) echo "$usage"; exit 0 ;;
@@ -30,7 +33,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 [[ $jobs =~ ^[1-9][0-9]*$ ]] || bad "--jobs must be a positive integer, got '$jobs'"
-[[ $limit =~ ^[1-9][0-9]*$ ]] || bad "--limit must be a positive number of seconds, got '$limit'"
+[[ $limit =~ ^[0-9]+$ ]] || bad "--limit must be a whole number of seconds (0: none), got '$limit'"
 specs=()
 while [ $# -gt 0 ] && [ "$1" != -- ]; do specs+=("$1"); shift; done
 [ $# -gt 0 ] && shift  # the "--"
@@ -41,9 +44,8 @@ evaluations=("$@")
 groups=("nominal rough joints_1 joints_2 joints_3" "strength_0.8 latency_20ms latency_40ms payload_0kg payload_5kg"
   "push_40N push_50N push_60N menagerie")
 mismatch=(nominal joule_scale=0.7 joule_scale=1.3 joule_scale=1.5 ambient=35)
-dir=$(mktemp -d)
-jobfile=$dir/jobs
-: > "$jobfile"
+jobfile=$(mktemp)
+trap 'rm -f "$jobfile"' EXIT
 # One job: NAME and the evaluation's arguments after python -m legged_thermal.eval.
 job() { local name=$1; shift; printf '%s\t%s\n' "$name" "$*" >> "$jobfile"; }
 for spec in "${specs[@]}"; do
@@ -71,20 +73,18 @@ for spec in "${specs[@]}"; do
   done
 done
 
-source scripts/device/setup.sh
-echo "evaluate.sh: $(wc -l < "$jobfile") jobs, $jobs at a time, each at most $limit s"
-export OMP_NUM_THREADS=1 dir limit
-# The job's last console line (its JSON) into DIR/NAME.json; a job that fails or runs out of time leaves
+mkdir -p "$out"
+echo "evaluate_parallel.sh: $(wc -l < "$jobfile") jobs, $jobs at a time$([ "$limit" = 0 ] || echo ", each at most $limit s"), into $out"
+export OMP_NUM_THREADS=1 out limit
+# The job's last console line (its JSON) into OUT/NAME.json; a job that fails or runs out of time leaves
 # only its log.
 run_job() {
   local name=$1 args=$2 status=0
+  rm -f "$out/$name.json"  # an earlier call's
   # shellcheck disable=SC2086  # the arguments were written space-separated and hold no spaces
-  timeout "$limit" python -m legged_thermal.eval.$args > "$dir/$name.log" 2>&1 || status=$?
-  if [ "$status" = 0 ]; then tail -1 "$dir/$name.log" > "$dir/$name.json"; fi
+  timeout "$limit" python -m legged_thermal.eval.$args > "$out/$name.log" 2>&1 || status=$?
+  if [ "$status" = 0 ]; then tail -1 "$out/$name.log" > "$out/$name.json"; fi
   echo "$name: exit $status"
 }
 export -f run_job
 tr '\t' '\n' < "$jobfile" | xargs -d '\n' -n 2 -P "$jobs" bash -c 'run_job "$1" "$2"' _
-rm "$jobfile"
-tar -czf "$OUT/eval.tar.gz" -C "$dir" .
-echo "packed: $OUT/eval.tar.gz"

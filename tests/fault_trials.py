@@ -1,6 +1,6 @@
 """Fault-injection trials: training processes killed hard (SIGKILL) and resumed, and simulator worlds made
 non-finite; each trial returns what happened, for ``tests/test_crash_safety.py`` and for the counts in
-docs/BAD_INPUT.md (``scripts/bad_input_table.py``).
+docs/BAD_INPUT.md (``tests/bad_input_table.py``).
 
 Kill trials run a tiny CPU training (plain MuJoCo, 2 envs, small networks, a checkpoint every iteration)
 as ``train.py`` does from the command line, kill it at a random moment (``"random"``) or the moment a
