@@ -145,7 +145,7 @@ class EnvConfig:
     two graphs around the simulator's own and replayed, nothing read to the host per step. The same
     results as the eager rollout; on a CPU the same code runs eagerly. Steps in which an interval
     randomisation term is due run eagerly. Needs ``train.hio.enabled``. Off until measured on a GPU
-    (issue 22)."""
+    (docs/BENCHMARKS.md, "CUDA graphs")."""
     commands: CommandConfig = field(default_factory=CommandConfig)
     observations: ObservationConfig = field(default_factory=ObservationConfig)
     terminations: TerminationConfig = field(default_factory=TerminationConfig)

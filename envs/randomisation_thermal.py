@@ -1,4 +1,5 @@
-"""The thermal network's randomisation terms (issue 26), beyond the paper's table 1.
+"""The thermal network's randomisation terms, beyond the paper's table 1 (docs/THERMAL.md, "Randomised
+parameters").
 
 Factors on the parameter file's values, per env and motor, so that a policy meets motors that heat and cool
 otherwise than the model. Off in these defaults, switched on by the task files (with their ranges and

@@ -17,9 +17,11 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def git_commit() -> str:
-    """``$LEGGED_THERMAL_GIT_COMMIT`` when set (a copy of the tree on another machine: its own git state, if
-    any, is not this tree's; on the GPU machine it reported a stale commit as "-dirty"), else the checkout's
-    commit with ``-dirty`` when there are uncommitted changes, else ``unknown``.
+    """``$LEGGED_THERMAL_GIT_COMMIT`` when set, else the checkout's commit with ``-dirty`` when there are
+    uncommitted changes, else ``unknown`` (a copy of the tree without ``.git``).
+
+    Set the variable where the tree was copied without its ``.git`` (a cluster's scratch copy, a container
+    image), or with a ``.git`` that is not this tree's (a stale one reports a wrong, "-dirty" commit).
     """
     if os.environ.get("LEGGED_THERMAL_GIT_COMMIT"):
         return os.environ["LEGGED_THERMAL_GIT_COMMIT"]

@@ -26,8 +26,8 @@ CPU_MAX_MINUTES = 5.0
 [min]: a check of the setup, not a training (a walking policy takes tens of millions of env steps)."""
 
 CPU_ENV_STEPS_PER_S = 1100.0
-"""Training speed of plain MuJoCo on a 2-core CPU at 64 envs [env steps/s] (2026-12-16, the development
-machine while other work ran), for the estimate that a CPU run prints up front."""
+"""Training speed of plain MuJoCo on a 2-core CPU at 64 envs [env steps/s] (docs/BENCHMARKS.md, "CPU"), for
+the estimate that a CPU run prints up front."""
 
 
 def resolve_config(args: argparse.Namespace, device: str) -> TaskConfig:

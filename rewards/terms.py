@@ -161,7 +161,7 @@ class TorquesParams(RewardParams):
     max_command: float | None = None
     """Only while the planar command's norm is at most this [m/s] and the yaw-rate command's at most this
     [rad/s] (e.g. 0.1: standing, where the shipped policies stand on a lopsided, hot stance;
-    docs/RESULTS.md, issue 26); None: always."""
+    docs/RESULTS.md, "Open"); None: always."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

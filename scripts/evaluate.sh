@@ -7,7 +7,7 @@
 # policy.pt; default: every shipped policy. For each, one after the other:
 #   DIR/LABEL-endurance.json   M simulated minutes (default 30) at 1 m/s, 16 robots, overheat protection
 #   DIR/LABEL-headroom.json    the torque factor that would keep every motor under T_max for M minutes
-#   DIR/LABEL-cold-1.2.json    2 minutes at 1.2 m/s from cold (issue 11)
+#   DIR/LABEL-cold-1.2.json    2 minutes at 1.2 m/s from cold (docs/THERMAL.md#the-adaptive-barrier)
 #   logs/eval/LABEL-endurance.mcap (env 0, every 25th step) and logs/eval/LABEL-gait.mcap (20 s at full
 #   rate, for python -m legged_thermal.eval.plots; --no-gait skips it)
 # DIR defaults to docs/results. ENDURANCE_ARGS go to both endurance runs, e.g.

@@ -1,5 +1,5 @@
-"""The actuator and joint randomisation terms (issue 21) on both simulator backends, on the CPU, and the
-thermal network's terms (issue 26).
+"""The actuator and joint randomisation terms on both simulator backends, on the CPU, and the
+thermal network's terms.
 
 Joint friction, damping and armature are MuJoCo's per-DOF fields of each robot; the PD gain scales act in
 the PD law. Their effects are checked against closed forms on free-floating robots in zero gravity, every
@@ -30,7 +30,7 @@ TERMS = {
     "joint_armature": ("interval", (0.005, 0.02)),
     "pd_gain_scale": ("reset", (0.8, 1.2)),
 }
-"""Each new term's mode and range in the training tasks (issue 21)."""
+"""Each new term's mode and range in the training tasks."""
 FIELDS = {
     "joint_friction": ("dof_frictionloss", set()),
     "joint_damping": ("dof_damping", set()),
@@ -207,7 +207,7 @@ THERMAL_TERMS = {
     "thermal_ambient_resistance_scale": ("ambient_resistance_scale", (0.75, 1.25)),
     "thermal_driver_power_scale": ("driver_power_scale", (0.5, 2.0)),
 }
-"""Each thermal term (issue 26), the network factor it sets and its range in the thermal tasks."""
+"""Each thermal term, the network factor it sets and its range in the thermal tasks."""
 
 
 def test_the_tasks_enable_the_thermal_terms_and_the_evaluation_scales_only_what_it_names() -> None:

@@ -2,10 +2,11 @@
 
 Each named policy walks the endurance scenario (:mod:`legged_thermal.eval.endurance`: 1 m/s forward, 3 kg
 on the back, overheat protection at the policy's T_max) under each condition, a set of
-:class:`~legged_thermal.eval.scenario.Scenario` fields: by default issue 26's, the nominal model, the Joule
-coefficient x 0.7, 1.3 and 1.5, and 35 C ambient. Per run: minutes to protection, falls, the forward speed
-in the first and the last 5 minutes, the hottest motor and its peak; and a figure of the forward speed and
-the hottest motor's temperature over the run, one column per condition, one line per policy.
+:class:`~legged_thermal.eval.scenario.Scenario` fields: by default the nominal model, the Joule coefficient
+x 0.7, 1.3 and 1.5, and 35 C ambient (docs/THERMAL.md, "Randomised parameters"). Per run: minutes to
+protection, falls, the forward speed in the first and the last 5 minutes, the hottest motor and its peak;
+and a figure of the forward speed and the hottest motor's temperature over the run, one column per
+condition, one line per policy.
 
     python -m legged_thermal.eval.thermal_mismatch --policy a1_baseline --policy a1_thermal \\
         --out docs/figures/thermal_mismatch.png --json

@@ -79,7 +79,7 @@ class PPOConfig:
     encoder and PPO steps captured once and replayed, the adaptive learning rate and the losses kept on
     the device (one host read per update instead of several per mini-batch); the same math as the eager
     update, and on a CPU the same code runs eagerly. Needs the HIO encoder, optimizer ``"adam"`` or
-    ``"adamw"`` and one GPU. Off until measured on a GPU (issue 22)."""
+    ``"adamw"`` and one GPU. Off until measured on a GPU (docs/BENCHMARKS.md, "CUDA graphs")."""
 
     def __post_init__(self) -> None:
         check_fields(
@@ -117,10 +117,8 @@ class HIOConfig:
     """Sinkhorn-Knopp rounds."""
     learning_rate: float | None = None
     """Encoder Adam learning rate: None follows PPO's adaptive rate at every mini-batch, as HIMLoco does;
-    a number is a fixed rate. A fixed 1e-3 (the default until 2026-12-13) moved a fine-tuned policy by
-    KL 0.1-1.6 per update through the encoder alone (``Loss/hio_drift_kl``; 512 envs, CPU) while PPO's
-    rate sat at 1e-5..2e-4 for its own KL target of 0.01, and the tracking collapsed with the largest
-    drift (0.26 -> 0.41 m/s at iteration 50)."""
+    a number is a fixed rate (the paper's 1e-3 moved a fine-tuned policy far through the encoder alone:
+    docs/LEARNING.md, "The HIO encoder")."""
     max_grad_norm: float = 10.0
     """Encoder gradient-norm clip."""
 

@@ -11,8 +11,7 @@ log-probabilities, entropy, KL, normalisation, state dicts, ``as_jit``/``as_onnx
 During PPO's update the mini-batches carry the encoder output recorded when the actions were sampled
 (group :data:`HIO_CODE_KEY`), and the actor reads that instead of re-running the encoder: the encoder is
 trained between mini-batches, and re-encoding would move the action distribution away from the one that
-sampled the actions (measured on a trained checkpoint: KL 0.03-0.1 after 4 to 20 encoder steps with no
-policy step, 3-10x the adaptive schedule's target, so the learning rate collapsed).
+sampled the actions, and the adaptive learning rate would collapse (docs/LEARNING.md, "Actor and critic").
 """
 
 from __future__ import annotations
