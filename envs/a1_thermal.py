@@ -31,7 +31,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from legged_thermal.envs.config import TaskConfig
+from legged_thermal.envs.config import TaskConfig, ThermalEnvConfig
 from legged_thermal.envs.randomisation import RandomisationManager
 from legged_thermal.masks import assign_rows, masked_mean
 from legged_thermal.rewards import RewardManager, StepData
@@ -52,6 +52,17 @@ def frame_layout(joint_names: list[str]) -> list[tuple[str, int]]:
         ("projected_gravity", 3),
         *[(group, len(joint_names)) for group in JOINT_GROUPS],
     ]
+
+
+def make_thermal_network(
+    cfg: ThermalEnvConfig, num_envs: int, device: str | torch.device, *, dt: float
+) -> ThermalNetwork:
+    """The thermal network of a task's ``env.thermal`` (its parameter file and Joule coefficient), stepped
+    every ``dt`` [s]; also the emulated robot's (:mod:`legged_thermal.deploy.emulated_robot`)."""
+    params = load_thermal_params(cfg.params_file or None)
+    if cfg.joule_coeff > 0.0:
+        params = params.replace(joule_coeff=cfg.joule_coeff)
+    return ThermalNetwork(params, num_envs, device, dt=dt, cbf=cfg.barrier)
 
 
 class A1ThermalEnv(VecEnv):
@@ -78,12 +89,7 @@ class A1ThermalEnv(VecEnv):
         self.max_episode_length = math.ceil(env_cfg.episode_length_s / self.dt)
         self.t_max = env_cfg.thermal.barrier.t_max
 
-        params = load_thermal_params(env_cfg.thermal.params_file or None)
-        if env_cfg.thermal.joule_coeff > 0.0:
-            params = params.replace(joule_coeff=env_cfg.thermal.joule_coeff)
-        self.thermal = ThermalNetwork(
-            params, self.num_envs, self.device, dt=self.dt, cbf=env_cfg.thermal.barrier
-        )
+        self.thermal = make_thermal_network(env_cfg.thermal, self.num_envs, self.device, dt=self.dt)
         self.gamma_T = float(self.thermal.gamma_T)
 
         self.reward_manager = RewardManager(

@@ -192,11 +192,13 @@ class MujocoA1Sim(MujocoNonfiniteGuard, GroundQueries, ContactFlags):
 
     # ------------------------------------------------------------------------------------------
 
-    def step(self, joint_targets: torch.Tensor) -> None:
+    def step(self, joint_targets: torch.Tensor, *, feedforward: np.ndarray | None = None) -> None:
         """One control step: ``decimation`` MuJoCo steps under the PD law (see :meth:`A1Sim.step`).
 
         Args:
             joint_targets: (N, 12) joint position targets [rad]; copied.
+            feedforward: (N, 12) torque added to the PD law's before the strength and the clip [N m]
+                (a motor command's ``tau``, :mod:`legged_thermal.deploy.emulated_robot`); None: none.
         """
         cfg = self.cfg
         history = self._history
@@ -214,7 +216,10 @@ class MujocoA1Sim(MujocoNonfiniteGuard, GroundQueries, ContactFlags):
         tau_sq.fill(0.0)
         mj_step = mujoco.mj_step
         for _ in range(cfg.decimation):
-            np.multiply(strength, kp_target - kp * q - kd * qd, out=tau)
+            np.subtract(kp_target - kp * q, kd * qd, out=tau)
+            if feedforward is not None:
+                tau += feedforward
+            tau *= strength
             np.clip(tau, -lim, lim, out=tau)
             tau_sq += tau * tau
             for i, (m, d) in enumerate(pairs):

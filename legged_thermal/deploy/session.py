@@ -1,0 +1,148 @@
+"""One controller run put together, for the command line (:mod:`legged_thermal.deploy.__main__`) and the
+emulator's measurements (:mod:`legged_thermal.deploy.evaluate`): the robot's link and clock, the policy,
+and the rule that every way out leaves the robot in damping mode."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from legged_thermal.cli import BAD_INPUT_ERRORS
+from legged_thermal.deploy.config import DeployConfig
+from legged_thermal.deploy.controller import Controller, LockStepClock, RealTimeClock, RunReport, hold_damping
+from legged_thermal.deploy.transport import RobotLink
+from legged_thermal.errors import InputError
+
+
+@dataclass
+class RobotConnection:
+    """The link to a robot, its clock and, for ``--robot sim``, the emulated robot."""
+
+    link: RobotLink
+    clock: Any
+    robot: Any = None
+    """The :class:`~legged_thermal.deploy.emulated_robot.EmulatedA1`, or None on the A1."""
+
+    def close(self) -> None:
+        if self.robot is not None:
+            from legged_thermal.deploy import emulator
+
+            self.robot.stop()
+            emulator.unserve()
+
+
+def connect_a1(config: DeployConfig) -> RobotConnection:
+    """The A1 through the SDK's ``robot_interface`` (:class:`SdkMissingError` without it)."""
+    from legged_thermal.deploy.transport import import_sdk
+
+    sdk, net = import_sdk(), config.network
+    link = RobotLink(
+        sdk,
+        robot_ip=net.robot_ip,
+        robot_port=net.robot_port,
+        local_port=net.local_port,
+        power_level=config.safety.power_level,
+    )
+    return RobotConnection(link, RealTimeClock())
+
+
+def connect_emulator(
+    config: DeployConfig, raw_spec: dict[str, Any], *, answers: bool = True
+) -> RobotConnection:
+    """An :class:`~legged_thermal.deploy.emulated_robot.EmulatedA1` served at the A1's address and linked
+    through the emulator's ``robot_interface``; lock-step or real time as ``config.emulator`` says."""
+    from legged_thermal.deploy import emulator
+    from legged_thermal.deploy.emulated_robot import EmulatedA1, NetworkFaults
+    from legged_thermal.eval.scenario import Scenario
+
+    e = config.emulator
+    scenario = Scenario(
+        payload=e.payload,
+        ambient=e.ambient,
+        init_temp=e.init_temp,
+        num_envs=1,
+        seed=e.seed,
+        backend="mujoco",
+        robot=e.model,
+    )
+    faults = NetworkFaults(latency_s=e.latency_ms * 1e-3, jitter_s=e.jitter_ms * 1e-3, loss=e.loss)
+    robot = EmulatedA1(
+        raw_spec, scenario, faults=faults, start_pose=e.start_pose, noise=e.noise, answers=answers
+    )
+    emulator.serve(robot, lockstep_tick_s=1.0 / config.lowlevel_hz if e.lockstep else None)
+    link = RobotLink(emulator, robot_ip=emulator.ROBOT_IP, power_level=config.safety.power_level)
+    if e.lockstep:
+        return RobotConnection(link, LockStepClock(robot), robot)
+    robot.start()
+    return RobotConnection(link, RealTimeClock(), robot)
+
+
+def run_policy(
+    connection: RobotConnection,
+    policy_path: Path,
+    config: DeployConfig,
+    *,
+    command: np.ndarray,
+    command_source: str = "fixed",
+    runtime: str = "torch",
+    seconds: float | None = None,
+    mcap: Path | None = None,
+    governor: Any = None,
+    on_phase: Any = None,
+) -> RunReport:
+    """Load the policy of ``policy_path`` and run it on the connected robot (:class:`Controller`).
+
+    A policy or ``policy.json`` that cannot be run, and a robot that does not answer, are
+    :class:`~legged_thermal.errors.InputError`; either way the robot gets damping commands first.
+    """
+    from legged_thermal.deploy.commands import make_command_source
+    from legged_thermal.deploy.inference import load_policy_function
+    from legged_thermal.deploy.observation import load_deploy_spec
+    from legged_thermal.deploy.safety import NO_ROBOT
+
+    try:
+        policy_pt, spec = load_deploy_spec(policy_path)
+        policy = load_policy_function(policy_pt, runtime, spec.obs_dim)
+        commands = make_command_source(command_source, command)
+    except BAD_INPUT_ERRORS:
+        hold_damping(connection.link, connection.clock, config)
+        raise
+    telemetry = None
+    try:
+        controller = Controller(
+            connection.link,
+            spec,
+            policy,
+            config,
+            commands,
+            connection.clock,
+            governor=governor,
+            on_phase=on_phase,
+        )
+        if mcap is not None:
+            from legged_thermal.deploy.telemetry import DeployTelemetry
+            from legged_thermal.provenance import run_info
+
+            info = run_info("cpu", config.emulator.seed, policy=str(policy_pt))
+            controller.telemetry = telemetry = DeployTelemetry(mcap, spec, info)
+    except BAD_INPUT_ERRORS:
+        commands.close()
+        hold_damping(connection.link, connection.clock, config)
+        raise
+    try:
+        report = controller.run(seconds)
+    finally:
+        commands.close()
+        if telemetry is not None:
+            telemetry.writer.close()
+    if report.reason == NO_ROBOT:
+        net = config.network
+        raise InputError(
+            f"the robot at {net.robot_ip}:{net.robot_port} did not answer within "
+            f"{config.safety.connect_timeout_s:g} s: is it on, in low-level mode, and is this computer on "
+            "192.168.123.x (docs/DEPLOY.md)?"
+        )
+    return report
