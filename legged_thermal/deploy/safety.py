@@ -52,9 +52,10 @@ class SafetyConfig:
     """Time to move the joints from their pose at start to the policy's default pose [s]."""
     hold_s: float = 1.0
     """Time the default pose is held before the policy starts [s]."""
-    stand_kp: float = 0.0
-    """PD stiffness while standing up [N m/rad]; 0 = the policy's kp."""
-    stand_kd: float = 0.0
+    stand_kp: float = 40.0
+    """PD stiffness while standing up [N m/rad]; 0 = the policy's kp. Twice the shipped policies' 20: at
+    kp 20 the emulated robot with its 3 kg payload stands with its rear knees 0.56 rad short of the pose."""
+    stand_kd: float = 1.0
     """PD damping while standing up [N m s/rad]; 0 = the policy's kd."""
     target_margin_rad: float = 0.4
     """How far past a joint's range a position target may go [rad]. A target past a hard stop presses the
