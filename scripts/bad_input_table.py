@@ -201,6 +201,17 @@ CASES = [
         ("--policy no_such_policy", "unknown policy name", "no_such_policy"),
     ),
     *_cases(
+        "legged_thermal.deploy",
+        ("--policy a1_thermal --robot a1", "no SDK wrapper", "robot_interface"),
+        (
+            "--policy {tmp}/other_layout --robot sim --lockstep --set safety.damping_s=0.1",
+            "policy.json of other sizes",
+            "obs_dim",
+        ),
+        ("--policy a1_thermal --robot sim --loss 2", "loss above 1", "loss"),
+    ),
+    *_cases("legged_thermal.deploy.evaluate", ("endurance --minutes 0", "zero duration", "'0'")),
+    *_cases(
         "legged_thermal.eval.robustness",
         ("--seconds -5", "negative duration", "'-5'"),
         ("--num-envs 0", "zero envs", "'0'"),

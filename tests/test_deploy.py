@@ -130,7 +130,7 @@ def test_history_is_newest_first_and_filled_at_start() -> None:
         (lambda s: s.update(obs_dim=57), "obs_dim 57"),
     ],
 )
-def test_spec_errors_name_the_key(edit, needle: str) -> None:  # noqa: ANN001
+def test_spec_errors_name_the_key(edit, needle: str) -> None:
     spec = copy.deepcopy(SPEC)
     edit(spec)
     with pytest.raises(PolicySpecError, match=None) as error:

@@ -41,7 +41,7 @@ def damped(robot: object) -> bool:
     return command is not None and (command.kp == 0.0).all() and (command.q >= POS_STOP).all()
 
 
-def run(config: DeployConfig, *, seconds: float = 0.5, policy: Path = POLICY, on_phase=None, **kwargs):  # noqa: ANN001, ANN201
+def run(config: DeployConfig, *, seconds: float = 0.5, policy: Path = POLICY, on_phase=None, **kwargs):
     """(report, robot) of a run on a new emulated robot; the robot is left served until the end."""
     connection = connect_emulator(config, SPEC)
     try:
@@ -109,7 +109,7 @@ def test_each_fault_ends_in_damping(fault: str, setup: str, monkeypatch: pytest.
     if setup == "slow_policy":  # the robot moves on while the policy thinks: 60 ms, three periods
         load = inference.load_policy_function
 
-        def slow_loader(*args):  # noqa: ANN002, ANN202
+        def slow_loader(*args):
             function = load(*args)
             return lambda obs: (box[0].advance(0.06), function(obs))[1]
 
@@ -117,7 +117,7 @@ def test_each_fault_ends_in_damping(fault: str, setup: str, monkeypatch: pytest.
     if setup == "ctrl_c":
         calls = []
 
-        def interrupting_read(self):  # noqa: ANN001, ANN202
+        def interrupting_read(self):
             calls.append(1)
             if len(calls) == 5:
                 raise KeyboardInterrupt
@@ -160,7 +160,7 @@ def test_bad_policy_json_leaves_the_robot_damped(broken: str, tmp_path: Path) ->
     config = fast_config()
     connection = connect_emulator(config, SPEC)
     try:
-        with pytest.raises((InputError, FileNotFoundError), match="policy.json"):
+        with pytest.raises((InputError, FileNotFoundError), match=r"policy\.json"):
             run_policy(connection, tmp_path, config, command=np.zeros(3))
     finally:
         connection.close()

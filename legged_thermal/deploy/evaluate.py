@@ -51,7 +51,7 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     from legged_thermal.deploy.config import DeployConfig
     from legged_thermal.deploy.safety import END, OVERHEAT
     from legged_thermal.deploy.session import connect_emulator, run_policy
-    from legged_thermal.eval.scenario import Scenario, policy_path
+    from legged_thermal.eval.scenario import policy_path
     from legged_thermal.learning.export import read_policy_spec
     from legged_thermal.provenance import run_info
 
@@ -67,18 +67,8 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     source = policy_path(args.policy)
     spec = read_policy_spec(source)[1]
     seconds = args.minutes * 60.0 if lockstep else args.seconds
-    connection = connect_emulator(config, spec)
+    connection = connect_emulator(config, spec, minutes=seconds / 60.0)
     robot = connection.robot
-    robot.scenario = Scenario(
-        minutes=seconds / 60.0,
-        payload=config.emulator.payload,
-        ambient=config.emulator.ambient,
-        init_temp=config.emulator.init_temp,
-        num_envs=1,
-        seed=config.emulator.seed,
-        backend="mujoco",
-        robot=config.emulator.model,
-    )
 
     def on_phase(phase: str) -> None:
         if phase == "policy":

@@ -50,16 +50,24 @@ def connect_a1(config: DeployConfig) -> RobotConnection:
 
 
 def connect_emulator(
-    config: DeployConfig, raw_spec: dict[str, Any], *, answers: bool = True
+    config: DeployConfig, raw_spec: dict[str, Any], *, answers: bool = True, minutes: float = 30.0
 ) -> RobotConnection:
     """An :class:`~legged_thermal.deploy.emulated_robot.EmulatedA1` served at the A1's address and linked
-    through the emulator's ``robot_interface``; lock-step or real time as ``config.emulator`` says."""
+    through the emulator's ``robot_interface``; lock-step or real time as ``config.emulator`` says.
+
+    Args:
+        config: The settings (``emulator.*`` for the robot and its network).
+        raw_spec: ``policy.json`` (its physics step and torque limit; ``{}``: the task's defaults).
+        answers: False: a robot that never sends its state.
+        minutes: Length of the endurance tally (:meth:`EmulatedA1.start_tally`) [min].
+    """
     from legged_thermal.deploy import emulator
     from legged_thermal.deploy.emulated_robot import EmulatedA1, NetworkFaults
     from legged_thermal.eval.scenario import Scenario
 
     e = config.emulator
     scenario = Scenario(
+        minutes=minutes,
         payload=e.payload,
         ambient=e.ambient,
         init_temp=e.init_temp,
