@@ -216,7 +216,7 @@ class EmulatedA1:
         self.tally: Any = None
         self._tally_step = 0
         self.behind_s = 0.0
-        """Real time only: the most that simulated time fell behind the wall clock [s]."""
+        """Real time only: the most that a physics step ran late, past the next one's time [s] (0: never)."""
         if start_pose == "lying":
             self._lie_down()
 
@@ -253,10 +253,11 @@ class EmulatedA1:
         while self._running:
             wall = time.monotonic() - start
             with self.lock:
+                # steps due before the last one: simulated time lags the wall clock by that much
+                self.behind_s = max(self.behind_s, wall - self._next_step_time() - self.physics_dt)
                 while self._next_step_time() <= wall:
                     self._physics_step()
                 self.time = max(self.time, min(wall, self._next_step_time()))
-                self.behind_s = max(self.behind_s, wall - self.time)
             time.sleep(max(0.0, self._next_step_time() - (time.monotonic() - start)))
 
     # ------------------------------------------------------------------------------------------ packets

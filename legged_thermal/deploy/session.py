@@ -4,6 +4,7 @@ and the rule that every way out leaves the robot in damping mode."""
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,6 +85,9 @@ def connect_emulator(
     link = RobotLink(emulator, robot_ip=emulator.ROBOT_IP, power_level=config.safety.power_level)
     if e.lockstep:
         return RobotConnection(link, LockStepClock(robot), robot)
+    # The robot's thread and the controller share the interpreter: hand over within 0.5 ms (Python's
+    # default is 5 ms, a quarter of a control period).
+    sys.setswitchinterval(5e-4)
     robot.start()
     return RobotConnection(link, RealTimeClock(), robot)
 
