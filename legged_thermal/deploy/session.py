@@ -26,6 +26,8 @@ class RobotConnection:
     clock: Any
     robot: Any = None
     """The :class:`~legged_thermal.deploy.emulated_robot.EmulatedA1`, or None on the A1."""
+    switch_interval: float | None = None
+    """The interpreter's thread switch interval to restore on :meth:`close` [s]; None: unchanged."""
 
     def close(self) -> None:
         if self.robot is not None:
@@ -33,6 +35,8 @@ class RobotConnection:
 
             self.robot.stop()
             emulator.unserve()
+        if self.switch_interval is not None:
+            sys.setswitchinterval(self.switch_interval)
 
 
 def connect_a1(config: DeployConfig) -> RobotConnection:
@@ -87,9 +91,10 @@ def connect_emulator(
         return RobotConnection(link, LockStepClock(robot), robot)
     # The robot's thread and the controller share the interpreter: hand over within 0.5 ms (Python's
     # default is 5 ms, a quarter of a control period).
+    connection = RobotConnection(link, RealTimeClock(), robot, switch_interval=sys.getswitchinterval())
     sys.setswitchinterval(5e-4)
     robot.start()
-    return RobotConnection(link, RealTimeClock(), robot)
+    return connection
 
 
 def run_policy(
