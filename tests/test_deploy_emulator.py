@@ -209,3 +209,21 @@ def test_network_link_delays_and_loses() -> None:
         lossy.put(float(k), k)
         arrived += lossy.latest(float(k)) is not None
     assert 0.72 < arrived / 4000 < 0.78
+
+
+def test_real_time_with_latency_and_losses() -> None:
+    config = build(
+        DeployConfig,
+        [],
+        [
+            *FAST[:1],
+            *FAST[2:],
+            "emulator.latency_ms=20.0",
+            "emulator.loss=0.05",
+            "emulator.start_pose='standing'",
+            "safety.stale_periods=25.0",  # a test beside others on a busy CPU: the real-time thread path only
+        ],
+    )
+    report, robot = run(config, seconds=1.0)
+    assert report.reason == safety.END and report.policy_periods == 50 and damped(robot)
+    assert 15.0 < report.timing()["period_median_ms"] < 30.0  # the wall clock's 50 Hz

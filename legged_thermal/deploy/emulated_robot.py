@@ -252,13 +252,15 @@ class EmulatedA1:
         start = time.monotonic() - self.time
         while self._running:
             wall = time.monotonic() - start
-            with self.lock:
-                # steps due before the last one: simulated time lags the wall clock by that much
-                self.behind_s = max(self.behind_s, wall - self._next_step_time() - self.physics_dt)
-                while self._next_step_time() <= wall:
+            due = self._next_step_time()
+            # a step due before the last one: simulated time lags the wall clock by that much
+            self.behind_s = max(self.behind_s, wall - due - self.physics_dt)
+            with self.lock:  # one step at a time: the controller's Send and Recv get in between
+                if due <= wall:
                     self._physics_step()
-                self.time = max(self.time, min(wall, self._next_step_time()))
-            time.sleep(max(0.0, self._next_step_time() - (time.monotonic() - start)))
+                    continue
+                self.time = max(self.time, wall)
+            time.sleep(max(0.0, due - (time.monotonic() - start)))
 
     # ------------------------------------------------------------------------------------------ packets
 
