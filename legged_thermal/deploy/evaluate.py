@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from typing import Any
 
@@ -103,7 +104,7 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
         "emulator_behind_max_ms": None if lockstep else round(robot.behind_s * 1e3, 3),
     }
     result["emulator"] = to_dict(config.emulator)
-    result["run_info"] = run_info("cpu", config.emulator.seed)
+    result["run_info"] = run_info("cpu", config.emulator.seed, machine=f"{os.cpu_count()}-core CPU")
     return result
 
 
