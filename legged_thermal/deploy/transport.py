@@ -67,8 +67,6 @@ class RobotLink:
         self.safety = sdk.Safety(sdk.LeggedType.A1)
         self.cmd, self.state = sdk.LowCmd(), sdk.LowState()
         self.udp.InitCmdData(self.cmd)
-        self._motor_cmds = self.cmd.motorCmd
-        self._motor_states = self.state.motorState
         self.power_level = power_level
         self._last_tick: int | None = None
 
@@ -80,7 +78,7 @@ class RobotLink:
         if tick == self._last_tick or (self._last_tick is None and tick == 0):
             return None
         self._last_tick = tick
-        motors = self._motor_states[:12]
+        motors = self.state.motorState[:12]  # the wrapper's elements are views of the struct's
         imu = self.state.imu
         return RobotState(
             quaternion_wxyz=np.array(imu.quaternion, dtype=float),
@@ -94,7 +92,7 @@ class RobotLink:
 
     def send(self, command: MotorCommand) -> None:
         """Send ``command`` (robot order) through the SDK's position limit and power protection."""
-        for k, motor in enumerate(self._motor_cmds[:12]):
+        for k, motor in enumerate(self.cmd.motorCmd[:12]):
             motor.mode = SERVO_MODE
             motor.q = float(command.q[k])
             motor.dq = 0.0
