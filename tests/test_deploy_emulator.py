@@ -227,3 +227,23 @@ def test_real_time_with_latency_and_losses() -> None:
     report, robot = run(config, seconds=1.0)
     assert report.reason == safety.END and report.policy_periods == 50 and damped(robot)
     assert 15.0 < report.timing()["period_median_ms"] < 30.0  # the wall clock's 50 Hz
+
+
+def test_governor_hook_scales_the_command(tmp_path: Path) -> None:
+    from legged_thermal.telemetry import load_robot_log
+
+    class HalfSpeed:
+        def __init__(self) -> None:
+            self.calls: list[tuple[np.ndarray, np.ndarray, float]] = []
+
+        def update(self, motor_temperature_C: np.ndarray, command: np.ndarray, dt_s: float) -> float:
+            self.calls.append((motor_temperature_C, command.copy(), dt_s))
+            return 0.5
+
+    governor = HalfSpeed()
+    report, _ = run(fast_config(), seconds=0.2, governor=governor, mcap=tmp_path / "g.mcap")
+    assert report.reason == safety.END and len(governor.calls) == report.policy_periods == 10
+    temperature, command, dt = governor.calls[0]
+    assert temperature.shape == (12,) and (temperature >= 35.0).all() and dt == pytest.approx(0.02)
+    np.testing.assert_allclose(command, [0.5, 0.0, 0.0])
+    np.testing.assert_allclose(load_robot_log(tmp_path / "g.mcap")["command"][:, 0], 0.25)
