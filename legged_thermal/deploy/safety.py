@@ -53,14 +53,14 @@ class SafetyConfig:
     hold_s: float = 1.0
     """Time the default pose is held before the policy starts [s]."""
     stand_kp: float = 40.0
-    """PD stiffness while standing up [N m/rad]; 0 = the policy's kp. Twice the shipped policies' 20: at
-    kp 20 the emulated robot with its 3 kg payload stands with its rear knees 0.56 rad short of the pose."""
+    """PD stiffness while standing up [N m/rad]; 0 = the policy's kp. Twice the shipped policies' 20, at
+    which the robot with a 3 kg payload stands short of the pose (docs/RESULTS.md, Deployment)."""
     stand_kd: float = 1.0
     """PD damping while standing up [N m s/rad]; 0 = the policy's kd."""
     target_margin_rad: float = 0.4
     """How far past a joint's range a position target may go [rad]. A target past a hard stop presses the
     joint on it with at most kp x margin (8 N m at kp 20); the shipped policies press their calves on the
-    knee's stop by up to 0.36 rad in stance, and walk 7 % slower without it (docs/DEPLOY.md)."""
+    knee's stop in stance and walk slower without it (docs/RESULTS.md, Deployment)."""
     damping_kd: float = 3.0
     """Velocity gain of damping mode [N m s/rad]."""
     damping_s: float = 2.0
