@@ -142,13 +142,13 @@ class EnvConfig:
     """Randomisation curriculum: the ranges grow linearly from each term's nominal value to the full range
     over this many control steps of every env (iterations x steps per env); 0 = full ranges at once."""
     graph_step: bool = False
-    """Collect the training rollout as CUDA graphs (:mod:`legged_thermal.learning.graph_rollout`): the
-    torch work of each step (policy and encoder inference, action bookkeeping; thermal network, rewards,
-    terminations, masked resets, observations, the rollout-storage and logger writes) captured once as
-    two graphs around the simulator's own and replayed, nothing read to the host per step. The same
-    results as the eager rollout; on a CPU the same code runs eagerly. Steps in which an interval
-    randomisation term is due run eagerly. Needs ``train.hio.enabled``. Off until measured on a GPU
-    (docs/BENCHMARKS.md, "CUDA graphs")."""
+    """Step the env of the training rollout as CUDA graphs (:mod:`legged_thermal.learning.graph_rollout`):
+    each step's torch work (action bookkeeping; thermal network, rewards, terminations, masked resets,
+    observations) captured once as two graphs around the simulator's own and replayed, nothing read to the
+    host per step, while rsl-rl's loop runs the policy and the storage writes around it. The same results
+    as the eager rollout; on a CPU the same code runs eagerly. Steps in which an interval randomisation
+    term is due run eagerly. Needs ``train.hio.enabled`` (the combination the tests cover). Off until
+    measured on a GPU (docs/BENCHMARKS.md, "CUDA graphs")."""
     commands: CommandConfig = field(default_factory=CommandConfig)
     observations: ObservationConfig = field(default_factory=ObservationConfig)
     terminations: TerminationConfig = field(default_factory=TerminationConfig)
@@ -196,6 +196,6 @@ class TaskConfig:
     def __post_init__(self) -> None:
         if self.env.graph_step and not self.train.hio.enabled:
             raise ValueError(
-                "env.graph_step = true needs train.hio.enabled = true: the graph rollout records HIOPPO's "
-                "transitions, rsl-rl's plain PPO has none"
+                "env.graph_step = true needs train.hio.enabled = true: the graph rollout is tested with the "
+                "HIO learner only"
             )

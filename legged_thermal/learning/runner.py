@@ -53,9 +53,8 @@ from legged_thermal.learning.rsl_cfg import make_train_cfg, observation_layout
 
 INIT_FROM_LOAD_CFG = {"actor": True, "critic": True, "optimizer": True, "iteration": False}
 """What ``train(init_from=...)`` takes from a checkpoint: the networks and both optimisers (with PPO's
-learning rate), not the iteration. Fresh Adams would wreck a trained policy: their first steps move every
-weight by the full learning rate (measured on the shipped baseline, 64 envs: KL 1.07 after one PPO step at
-1e-3, 1.41 after 20 encoder steps)."""
+learning rate), not the iteration. Fresh Adams would wreck a trained policy (docs/LEARNING.md, "rsl-rl-lib
+5.5.1")."""
 
 
 class ResumableRunner(OnPolicyRunner):
