@@ -265,6 +265,11 @@ class A1ThermalEnv(VecEnv):
             return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         return self.episode_length_buf % period == 0
 
+    def set_commands(self, commands: torch.Tensor) -> None:
+        """Command every env (N, 3) [m/s, m/s, rad/s] from the next step on, until its next resample (a
+        run-time governor's command; the evaluations resample only at resets)."""
+        self.commands = commands.to(self.commands)
+
     def _resample_commands(self, mask: torch.Tensor) -> None:
         """New uniform commands for the envs in ``mask`` (N,) bool, without a host sync."""
         c = self.cfg.env.commands
@@ -384,13 +389,16 @@ class A1ThermalEnv(VecEnv):
         }
         return self._per_entry(noise if o.noise else {})
 
+    def measured_temperature(self) -> torch.Tensor:
+        """The motor temperatures the robot reads (N, 12) [C]: the lagged reading, quantised."""
+        quantum = self.cfg.env.observations.temperature_quantum
+        if quantum > 0.0:
+            return torch.round(self.reported_temperature / quantum) * quantum
+        return self.reported_temperature
+
     def _frame(self) -> torch.Tensor:
         """o_t (N, 57) from the current state, scaled, with sensor noise."""
         sim = self.sim
-        quantum = self.cfg.env.observations.temperature_quantum
-        temperature = self.reported_temperature
-        if quantum > 0.0:
-            temperature = torch.round(temperature / quantum) * quantum
         raw = torch.cat(
             [
                 self.commands,
@@ -398,7 +406,7 @@ class A1ThermalEnv(VecEnv):
                 sim.projected_gravity_b,
                 sim.joint_pos,
                 sim.joint_vel,
-                temperature,
+                self.measured_temperature(),
                 self.actions,
             ],
             dim=1,

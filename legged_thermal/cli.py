@@ -118,3 +118,39 @@ def run_main(main: Callable[[], Any]) -> int:
 def warn(message: str) -> None:
     """``<prog>: warning: <message>`` on stderr: something skipped that the user should know of."""
     print(f"{prog_name()}: warning: {message}", file=sys.stderr)
+
+
+def add_governor_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--governor [FILE]`` and ``--governor-set KEY=VALUE``: the run-time thermal governor between the
+    command and the policy (:mod:`legged_thermal.thermal.governor`); read with :func:`governor_config`."""
+    parser.add_argument(
+        "--governor",
+        nargs="?",
+        const="",
+        metavar="FILE",
+        help="scale the command at run time so that no motor reaches T_max (the thermal governor), with "
+        "the parameters of FILE (default: resources/robots/a1/governor.toml)",
+    )
+    parser.add_argument(
+        "--governor-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override of a governor parameter, e.g. margin_C=1.5 or estimator.forgetting_s=600 (repeatable)",
+    )
+
+
+def governor_config(args: argparse.Namespace) -> Any:
+    """The :class:`~legged_thermal.thermal.governor.GovernorConfig` that :func:`add_governor_arguments`'
+    flags ask for, or None without ``--governor``.
+
+    Raises:
+        InputError: ``--governor-set`` without ``--governor``, or a bad file, key or value (one line).
+    """
+    if args.governor is None:
+        if args.governor_set:
+            raise InputError(f"--governor-set {args.governor_set[0]!r} needs --governor")
+        return None
+    from legged_thermal.thermal.governor import load_governor_config
+
+    return load_governor_config(args.governor or None, args.governor_set)

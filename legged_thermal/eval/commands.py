@@ -35,7 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from legged_thermal.eval.scenario import WINDOW_STEPS, Scenario, run_rows, table_parser
+from legged_thermal.eval.scenario import WINDOW_STEPS, Scenario
+from legged_thermal.eval.tables import run_rows, table_parser
 
 if TYPE_CHECKING:
     from legged_thermal.progress import SimProgress

@@ -33,6 +33,7 @@ from legged_thermal.sim import default_backend
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from legged_thermal.cli import (
         ArgumentParser,
+        add_governor_arguments,
         device_name,
         finite_float,
         non_negative_float,
@@ -96,6 +97,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--mcap-every", type=positive_int, default=5, help="log every N-th control step (default 5)"
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="task config override")
+    add_governor_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     add_quiet_argument(p)
     return p.parse_args(argv)
@@ -143,10 +145,12 @@ def evaluate(
         + (", rough ground" if scenario.terrain == "rough" else "")
         + (f", robot model {scenario.robot}" if scenario.robot != "a1" else "")
         + "".join(f", {name} {factor:g}" for name, factor in scales.items() if factor != 1.0)
+        + (", thermal governor on" if scenario.governor is not None else "")
     )
     start = time.perf_counter()
     bar = SimProgress(scenario.minutes * 60.0, desc="endurance", enabled=progress)
-    with open_telemetry(mcap, env) as telemetry, bar:
+    governed = scenario.governor is not None
+    with open_telemetry(mcap, env, governor=governed) as telemetry, bar:
         result = run(
             env,
             policy,
@@ -177,12 +181,20 @@ def evaluate(
 def summary_line(result: dict[str, Any]) -> str:
     """One line of an :func:`evaluate` result: protection, falls, hottest motor, tracking."""
     mtp = result["minutes_to_protection"]
-    return (
+    line = (
         f"minutes to protection (median): {mtp if mtp is not None else 'none within the run'}; "
         f"tripped {result['tripped']}/{result['num_envs']}, falls {result['falls']}, "
         f"hottest {result['hottest_motor']}, "
         f"v_x {_number(result['vx_mean'])} m/s (error {_number(result['vx_error_mean'])})"
     )
+    governor = result.get("governor")
+    if governor is not None:
+        end = governor["estimate_end"]
+        line += (
+            f"; governor: command x {_number(governor['scale_mean'])}, lay down {governor['lay_down']}, "
+            f"Joule scale estimate {_number(None if end is None else end['joule_scale_pooled'])}"
+        )
+    return line
 
 
 def _number(value: float | None) -> str:
@@ -199,9 +211,11 @@ def print_result(result: dict[str, Any], *, as_json: bool) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from legged_thermal.cli import governor_config
     from legged_thermal.device import default_device
     from legged_thermal.interrupts import interrupt_on_sigterm
 
+    governor = governor_config(args)
     interrupt_on_sigterm()
     device = args.device or default_device()
     scenario = Scenario(
@@ -218,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         joule_scale=args.joule_scale,
         capacitance_scale=args.capacitance_scale,
         ambient_resistance_scale=args.ambient_resistance_scale,
+        governor=governor,
     )
     result = evaluate(
         policy_path(args.policy),

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from legged_thermal.eval.scenario import Scenario, run_rows, table_parser
+from legged_thermal.eval.scenario import Scenario
+from legged_thermal.eval.tables import run_rows, table_parser
 
 if TYPE_CHECKING:
     from legged_thermal.progress import SimProgress

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from legged_thermal.progress import SimProgress
+    from legged_thermal.thermal.governor import GovernorConfig
 
 WINDOW_STEPS = 50
 """Forward velocity is averaged over this many control steps (1 s, a few strides) for the tracking error."""
@@ -46,57 +47,6 @@ THERMAL_SCALES = {
 
 StepCallback = Callable[[int, Any, Any, dict[str, Any]], bool | None]
 """``on_step(step, obs, dones, extras)`` of :func:`rollout`; True ends the rollout."""
-
-
-def table_parser(doc: str | None, *, kind: str, names: list[str], seconds: float) -> Any:
-    """The parser of a table over named rows of short rollouts (robustness conditions, commands):
-    ``--policy``, ``--seconds`` (default ``seconds``) and ``--num-envs`` per row, ``--KIND NAME``
-    (repeatable, one of ``names``), ``--device``, ``--backend``, ``--seed``, ``--json``, ``--quiet``."""
-    import argparse
-
-    from legged_thermal.cli import ArgumentParser, device_name, positive_float, positive_int
-    from legged_thermal.progress import add_quiet_argument
-    from legged_thermal.sim import BACKENDS
-
-    p = ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", help=POLICY_HELP)
-    p.add_argument(
-        "--seconds",
-        type=positive_float,
-        default=seconds,
-        help=f"simulated seconds per {kind} (default {seconds:g})",
-    )
-    p.add_argument("--num-envs", type=positive_int, default=16, help=f"robots per {kind} (default 16)")
-    p.add_argument(
-        f"--{kind}",
-        action="append",
-        choices=names,
-        metavar="NAME",
-        help=f"run only this {kind} (repeatable): " + ", ".join(names),
-    )
-    p.add_argument("--device", type=device_name, help="cuda or cpu (default: cuda when present)")
-    p.add_argument(
-        "--backend", choices=BACKENDS, help="simulator (default mujoco on the CPU, newton otherwise)"
-    )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
-    add_quiet_argument(p)
-    return p
-
-
-def run_rows(
-    items: list[Any], run_s: float, run_one: Callable[[Any, Any], dict], *, desc: str, quiet: bool
-) -> list[dict]:
-    """``run_one(item, bar)`` for each named ``item`` of a table (robustness conditions, commands) under
-    one progress bar of ``run_s`` simulated seconds per item; the rows in order."""
-    from legged_thermal.progress import SimProgress
-
-    rows = []
-    with SimProgress(run_s * len(items), desc=desc, enabled=False if quiet else None) as bar:
-        for k, item in enumerate(items):
-            bar.begin(item.name, offset_s=k * run_s)
-            rows.append(run_one(item, bar))
-    return rows
 
 
 def policy_path(arg: str | None) -> Path:
@@ -161,6 +111,9 @@ class Scenario:
     """Factor on every motor's heat capacity [-]."""
     ambient_resistance_scale: float = 1.0
     """Factor on every motor's thermal resistance to the ambient [-]."""
+    governor: GovernorConfig | None = None
+    """The run-time thermal governor between the command and the policy (:mod:`.governed`); None: the
+    command as given."""
 
     def __post_init__(self) -> None:
         from legged_thermal.config import check_fields
@@ -276,9 +229,11 @@ def open_telemetry(
     env_ids: list[int] = (0,),  # type: ignore[assignment]
     *,
     live: Any = None,
+    governor: bool = False,
 ) -> Iterator[Any]:
     """A :class:`RobotTelemetry` with the robot's 3D scene writing ``path`` for ``env_ids`` (closed on
-    exit), or None; ``live`` (a :class:`~legged_thermal.telemetry.live.LiveServer`) serves it too."""
+    exit), or None; ``live`` (a :class:`~legged_thermal.telemetry.live.LiveServer`) serves it too;
+    ``governor``: with the governor's channel."""
     if path is None:
         yield None
         return
@@ -292,7 +247,8 @@ def open_telemetry(
     with McapWriter(path, metadata=metadata) as writer:
         sink = writer if live is None else TelemetryTee(writer, live)
         joints, links = list(env.sim.joint_names), list(env.sim.body_names)
-        yield RobotTelemetry(sink, joints, links, list(env_ids), scene=env_scene(env))
+        scene = env_scene(env)
+        yield RobotTelemetry(sink, joints, links, list(env_ids), scene=scene, governor=governor)
 
 
 def rollout(env: Any, policy: Callable, steps: int, on_step: StepCallback) -> None:
@@ -346,10 +302,25 @@ class Tally:
         self.vx_window = zeros(WINDOW_STEPS)
         """Forward velocity of the last WINDOW_STEPS steps, a ring buffer [m/s]."""
         self.timeline = Timeline(self.num_steps, env.dt, dev)
+        self.lay_down = torch.zeros(n, dtype=torch.bool, device=dev)
+        """Robots the governor lay down, stopped there (:mod:`.governed`)."""
+        self.governed = None
+        if scenario.governor is not None:
+            from legged_thermal.eval.governed import GovernedCommand
+
+            self.governed = GovernedCommand(
+                env,
+                scenario.command,
+                t_protect,
+                scenario.governor,
+                bin_steps=self.timeline.bin_steps,
+                num_steps=self.num_steps,
+            )
 
     def update(self, step: int, dones: Any, time_outs: Any, nonfinite: Any = None) -> Any:
-        """Stop the robots that fell, tripped protection or blew up (``nonfinite``, the env's mask of
-        robots restarted for a non-finite state; None: none) at control step ``step``; add the walkers.
+        """Stop the robots that fell, tripped protection, blew up (``nonfinite``, the env's mask of
+        robots restarted for a non-finite state; None: none) or that the governor lay down at control step
+        ``step``; add the walkers. With a governor, set the next step's commands.
 
         Returns:
             The robots that were walking before this step (num_envs,) [bool].
@@ -362,10 +333,14 @@ class Tally:
         blown_up = walking & nonfinite if nonfinite is not None else torch.zeros_like(walking)
         newly_fell = walking & dones & ~time_outs
         over = walking & ~newly_fell & ~blown_up & (temperature >= self.t_protect).any(dim=1)
+        lying = torch.zeros_like(walking)
+        if self.governed is not None:
+            lying = self.governed.step(step, walking & ~newly_fell & ~blown_up & ~over, dones) & ~over
         self.fell |= newly_fell
         self.tripped |= over
         self.blown_up |= blown_up
-        now_stopped = newly_fell | over | blown_up
+        self.lay_down |= lying
+        now_stopped = newly_fell | over | blown_up | lying
         self.stop_step = torch.where(now_stopped, torch.full_like(self.stop_step, step + 1), self.stop_step)
         self.stopped |= now_stopped
         active = walking & ~newly_fell & ~blown_up
@@ -374,7 +349,7 @@ class Tally:
         )
         self.vx_window[:, step % WINDOW_STEPS] = env.sim.base_lin_vel_b[:, 0]
         if step >= max(self.warmup_steps, WINDOW_STEPS):
-            self._accumulate(step, active & ~over)
+            self._accumulate(step, active & ~over & ~lying)
         self.timeline.record(step, ~self.stopped, temperature)
         return walking
 
@@ -422,7 +397,10 @@ def run(
         walking = tally.update(step, dones, extras["time_outs"], extras.get("nonfinite"))
         sim_s = (step + 1) * env.dt
         if telemetry is not None and step % log_every == 0:
-            telemetry.log_step(sim_s, env.snapshot())
+            snapshot = env.snapshot()
+            if tally.governed is not None:
+                snapshot["governor"] = tally.governed.snapshot()
+            telemetry.log_step(sim_s, snapshot)
         if perturb is not None:
             perturb(env, step)
         simulated_s = sim_s
@@ -449,7 +427,9 @@ def summarise(tally: Tally) -> dict[str, Any]:
     statistics over the walking time: 0 when no robot walked past the warm-up, and then those are null),
     ``nonfinite_resets`` (robots stopped because their simulation became non-finite and the env restarted
     them; 0 in a healthy run), and from the :class:`~legged_thermal.eval.timeline.Timeline`
-    ``vx_first_5min``, ``vx_last_5min`` and the ``trace`` of speed and hottest motor over time.
+    ``vx_first_5min``, ``vx_last_5min`` and the ``trace`` of speed and hottest motor over time;
+    ``lay_down`` (robots the governor lay down) and ``governor`` (its statistics,
+    :meth:`~legged_thermal.eval.governed.GovernedCommand.summary`; null without one).
     """
     import torch
 
@@ -492,4 +472,8 @@ def summarise(tally: Tally) -> dict[str, Any]:
         "samples": int(samples),
         "nonfinite_resets": int(tally.blown_up.sum()),
         **tally.timeline.summary(),
+        "lay_down": int(tally.lay_down.sum()),
+        "governor": None
+        if tally.governed is None
+        else tally.governed.summary(~tally.stopped, tally.lay_down, scenario.vx),
     }

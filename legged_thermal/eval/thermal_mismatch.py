@@ -10,6 +10,10 @@ the hottest motor's temperature over the run, one column per condition, one line
     python -m legged_thermal.eval.thermal_mismatch --policy a1_baseline --policy a1_thermal \\
         --out docs/figures/thermal_mismatch.png --json
 
+With ``--governor`` every run has the run-time thermal governor between the command and the policy
+(:mod:`legged_thermal.thermal.governor`); the rows then hold its statistics, and the figure adds the governed
+command (dashed, under the speed) and a row of the Joule scale it estimated (the true one dotted).
+
 A condition is ``nominal`` or ``KEY=VALUE[,KEY=VALUE...]`` over :data:`CONDITION_FIELDS`, e.g.
 ``--condition joule_scale=1.3,ambient=30``. With ``--json`` the last line is one JSON object (the rows, each
 with its run's trace); ``--replot FILE`` draws the figure from such a line saved to FILE, without running;
@@ -50,6 +54,8 @@ ROW_KEYS = (
     "t_protect_C",
     "vx_command",
     "trace",
+    "lay_down",
+    "governor",
 )
 """The keys of an endurance result that a row keeps."""
 
@@ -82,7 +88,13 @@ def condition_label(fields: dict[str, float]) -> str:
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    from legged_thermal.cli import ArgumentParser, device_name, positive_float, positive_int
+    from legged_thermal.cli import (
+        ArgumentParser,
+        add_governor_arguments,
+        device_name,
+        positive_float,
+        positive_int,
+    )
     from legged_thermal.sim import BACKENDS
 
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -107,6 +119,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--backend", choices=BACKENDS, help="simulator (default mujoco on the CPU, newton otherwise)"
     )
     p.add_argument("--seed", type=int, default=0)
+    add_governor_arguments(p)
     p.add_argument("--out", help="write the figure to this PNG file")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     p.add_argument(
@@ -153,12 +166,21 @@ def table_line(row: dict[str, Any]) -> str:
 
     mtp = row["minutes_to_protection"]
     protection = "none" if mtp is None else f"{mtp:.1f} min"
-    return (
+    line = (
         f"{row['policy']:<22} {row['condition']:<26} protection {protection:>9}  "
         f"tripped {row['tripped']}/{row['num_envs']}  falls {row['falls']}  "
         f"v_x first/last 5 min {number(row['vx_first_5min'])}/{number(row['vx_last_5min'])} m/s  "
         f"hottest {row['hottest_motor']} {row['hottest_peak_C']:.1f} C"
     )
+    governor = row.get("governor")
+    if governor is not None:
+        check = governor["estimate_5min"]
+        line += (
+            f"  governor: v_x mean {number(row['vx_mean'])} m/s, command x {number(governor['scale_mean'])}, "
+            f"lay down {governor['lay_down']}, Joule estimate at 5 min "
+            f"{number(None if check is None else check['joule_scale_pooled'])}"
+        )
+    return line
 
 
 def plot_mismatch(rows: Sequence[dict[str, Any]], out: str | Path) -> Path:
@@ -173,26 +195,47 @@ def plot_mismatch(rows: Sequence[dict[str, Any]], out: str | Path) -> Path:
 
     conditions = list(dict.fromkeys(row["condition"] for row in rows))
     policies = list(dict.fromkeys(row["policy"] for row in rows))
+    governed = any(row.get("governor") for row in rows)
+    num_rows = 3 if governed else 2
     fig, axes = plt.subplots(
-        2, len(conditions), figsize=(3.6 * len(conditions), 5.6), sharex=True, sharey="row", squeeze=False
+        num_rows,
+        len(conditions),
+        figsize=(3.6 * len(conditions), 2.8 * num_rows),
+        sharex=True,
+        sharey="row",
+        squeeze=False,
     )
     handles = {}
+
+    def values(series: list[float | None]) -> list[float]:
+        return [math.nan if v is None else v for v in series]
+
     for row in rows:
-        speed_ax, temperature_ax = axes[:, conditions.index(row["condition"])]
+        speed_ax, temperature_ax = axes[:2, conditions.index(row["condition"])]
         colour = f"C{policies.index(row['policy'])}"
         trace = row["trace"]
-        values = {key: [math.nan if v is None else v for v in trace[key]] for key in ("vx_mean", "hottest_C")}
-        (handles[row["policy"]],) = speed_ax.plot(trace["t_min"], values["vx_mean"], color=colour)
-        temperature_ax.plot(trace["t_min"], values["hottest_C"], color=colour)
+        (handles[row["policy"]],) = speed_ax.plot(trace["t_min"], values(trace["vx_mean"]), color=colour)
+        temperature_ax.plot(trace["t_min"], values(trace["hottest_C"]), color=colour)
         speed_ax.axhline(row["vx_command"], color="0.5", linestyle=":", linewidth=0.8)
         temperature_ax.axhline(row["t_protect_C"], color="k", linestyle="--", linewidth=0.8)
+        governor = row.get("governor")
+        if governor is not None:
+            estimate_ax = axes[2, conditions.index(row["condition"])]
+            governed_trace = governor["trace"]
+            speed_ax.plot(trace["t_min"], values(governed_trace["vx_command"]), color=colour, linestyle="--")
+            estimate_ax.plot(trace["t_min"], values(governed_trace["joule_scale_pooled"]), color=colour)
+            true_scale = row["fields"].get("joule_scale", 1.0)
+            estimate_ax.axhline(true_scale, color="0.5", linestyle=":", linewidth=0.8)
     for column, condition in enumerate(conditions):
         axes[0, column].set_title(condition, fontsize=10)
-        axes[1, column].set_xlabel("time [min]")
+        axes[-1, column].set_xlabel("time [min]")
         for ax in axes[:, column]:
             ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("forward speed [m/s]")
     axes[1, 0].set_ylabel("hottest motor [C]")
+    if governed:
+        axes[0, 0].set_ylabel("forward speed, governed command -- [m/s]")
+        axes[2, 0].set_ylabel("estimated Joule scale [-]")
     fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=len(policies), frameon=False)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
     return save_figure(fig, out)
@@ -211,6 +254,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise InputError(f"--replot {file}: expected a saved --json line of this tool") from None
         print(plot_mismatch(rows, args.out))
         return 0
+    from legged_thermal.cli import governor_config
     from legged_thermal.device import default_device
     from legged_thermal.eval.scenario import Scenario
     from legged_thermal.interrupts import interrupt_on_sigterm
@@ -218,6 +262,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from legged_thermal.resources import shipped_policy_names
     from legged_thermal.sim import default_backend
 
+    governor = governor_config(args)
     interrupt_on_sigterm()
     device = args.device or default_device()
     base = Scenario(
@@ -225,6 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         num_envs=args.num_envs,
         seed=args.seed,
         backend=args.backend or default_backend(device),
+        governor=governor,
     )
     conditions = args.condition or [parse_condition(text) for text in DEFAULT_CONDITIONS]
     policies = args.policy or sorted(shipped_policy_names(), key=lambda name: name != "a1_baseline")

@@ -15,6 +15,10 @@ JSON with a JSON schema, stamped with simulation time:
 - ``/env{i}/reward_terms`` (legged_thermal.Scalars): ``{term name: value}``.
 - ``/env{i}/overheat`` (legged_thermal.Overheat): ``tripped`` (bool, any motor over its limit),
   ``hottest_motor`` (joint name), ``max_temperature_C`` [degC].
+- ``/env{i}/governor`` (legged_thermal.Governor), with ``governor=True``: the run-time thermal governor's
+  ``mode`` (walk, stand, lie), ``scale`` on the operator's ``command`` {vx, vy, yaw_rate}, barrier
+  ``violation_C`` [K], ``predicted_peak_C`` [degC], ``minutes_to_t_max`` (null: beyond the prediction),
+  ``name[J]``, ``joule_scale[J]`` and ``joule_scale_pooled`` (the estimates) [-], ``ambient_C`` [degC].
 - ``/tf`` (foxglove.FrameTransforms): world -> ``env{i}/base`` and world -> ``env{i}/<link>`` for every
   link, all logged envs in one message.
 
@@ -41,7 +45,13 @@ from legged_thermal.interrupts import sigint_deferred
 from legged_thermal.registry import closest
 from legged_thermal.sim.robot import FOOT_NAMES
 from legged_thermal.telemetry.mcap_log import TopicNotFoundError, read_mcap, stack_messages, time_ns
-from legged_thermal.telemetry.schemas import FRAME_TRANSFORMS_SCHEMA, ROBOT_TOPICS, TF_TOPIC, env_topic
+from legged_thermal.telemetry.schemas import (
+    FRAME_TRANSFORMS_SCHEMA,
+    GOVERNOR_TOPICS,
+    ROBOT_TOPICS,
+    TF_TOPIC,
+    env_topic,
+)
 
 if TYPE_CHECKING:
     from legged_thermal.telemetry.live import TelemetrySink
@@ -68,7 +78,21 @@ SNAPSHOT_KEYS: dict[str, tuple[str, ...]] = {
     "body_quat_xyzw": ("B", "4"),
 }
 """Array keys of a :meth:`RobotTelemetry.log_step` snapshot and their shapes after the env dimension N:
-J joints, F feet, B links. The snapshot also holds ``"reward_terms"``: ``{name: (N,)}``."""
+J joints, F feet, B links. The snapshot also holds ``"reward_terms"``: ``{name: (N,)}``, and with a
+governor ``"governor"``: ``{key: (N, ...)}`` of :data:`GOVERNOR_KEYS`."""
+GOVERNOR_KEYS: dict[str, tuple[str, ...]] = {
+    "scale": (),
+    "mode": (),
+    "command": ("3",),
+    "violation_C": (),
+    "predicted_peak_C": (),
+    "minutes_to_t_max": (),
+    "joule_scale": ("J",),
+    "joule_scale_pooled": (),
+    "ambient_C": (),
+}
+"""The governor's entries of a snapshot and their shapes after N (``mode``: an index of
+:data:`~legged_thermal.thermal.governor.MODE_NAMES`)."""
 
 # ----------------------------------------------------------------------------------------------------------
 # Writing
@@ -122,6 +146,7 @@ class RobotTelemetry:
         env_ids: Rows of the batch to log, e.g. ``[0, 1]``.
         foot_names: Foot names in the order of ``foot_contact_force`` (F of them).
         scene: The robot's 3D scene, written with every step when given.
+        governor: Whether the snapshots hold the governor's state (``"governor"``), written to its channel.
 
     Raises:
         ValueError: If ``env_ids`` is empty or repeats an id, or a link is named ``"base"`` (that frame
@@ -137,6 +162,7 @@ class RobotTelemetry:
         *,
         foot_names: Sequence[str] = DEFAULT_FOOT_NAMES,
         scene: RobotScene | None = None,
+        governor: bool = False,
     ) -> None:
         if not env_ids or len(set(env_ids)) != len(env_ids):
             raise ValueError(f"env_ids must be a non-empty list of distinct ids, got {list(env_ids)}")
@@ -159,8 +185,10 @@ class RobotTelemetry:
             for trailing in {*SNAPSHOT_KEYS.values(), ()}
         }
         """Expected trailing shape of each entry of :data:`SNAPSHOT_KEYS` (and of a reward term)."""
+        self.governor = governor
+        topics = {**ROBOT_TOPICS, **GOVERNOR_TOPICS} if governor else ROBOT_TOPICS
         for env_id in self.env_ids:
-            for name, (schema_name, schema) in ROBOT_TOPICS.items():
+            for name, (schema_name, schema) in topics.items():
                 writer.add_channel(env_topic(env_id, name), schema_name, schema)
         writer.add_channel(TF_TOPIC, "foxglove.FrameTransforms", FRAME_TRANSFORMS_SCHEMA)
         self.scene = scene
@@ -168,7 +196,7 @@ class RobotTelemetry:
             scene.add_channels(writer, self.env_ids)
 
     def _check_keys(self, snapshot: Mapping[str, Any]) -> None:
-        expected = [*SNAPSHOT_KEYS, "reward_terms"]
+        expected = [*SNAPSHOT_KEYS, "reward_terms", *(["governor"] if self.governor else [])]
         missing = [key for key in expected if key not in snapshot]
         unknown = [key for key in snapshot if key not in expected]
         if missing or unknown:
@@ -210,8 +238,16 @@ class RobotTelemetry:
             str(name): self._rows(f"reward_terms/{name}", value, ())
             for name, value in snapshot["reward_terms"].items()
         }
+        governor = {}
+        if self.governor:
+            governor = {
+                f"governor/{key}": self._rows(f"governor/{key}", snapshot["governor"][key], trailing)
+                for key, trailing in GOVERNOR_KEYS.items()
+            }
         with sigint_deferred():  # once for the step's messages rather than once per message
             self._log_rows(t_s, rows, rewards)
+            if governor:
+                self._log_governor(t_s, governor)
 
     def _log_rows(self, t_s: float, rows: dict[str, np.ndarray], rewards: dict[str, np.ndarray]) -> None:
         rpy = quat_to_rpy(rows["base_quat_xyzw"])
@@ -286,6 +322,29 @@ class RobotTelemetry:
         log(TF_TOPIC, t_s, {"transforms": transforms})
         if self.scene is not None:
             self.scene.log(self.writer, t_s, self.env_ids, rows)
+
+    def _log_governor(self, t_s: float, rows: dict[str, np.ndarray]) -> None:
+        from legged_thermal.thermal.governor import MODE_NAMES  # torch: loaded by whoever has a governor
+
+        for row, env_id in enumerate(self.env_ids):
+            minutes = float(rows["governor/minutes_to_t_max"][row])
+            vx, vy, yaw_rate = rows["governor/command"][row].tolist()
+            self.writer.log(
+                env_topic(env_id, "governor"),
+                t_s,
+                {
+                    "mode": MODE_NAMES[int(rows["governor/mode"][row])],
+                    "scale": float(rows["governor/scale"][row]),
+                    "command": {"vx": vx, "vy": vy, "yaw_rate": yaw_rate},
+                    "violation_C": float(rows["governor/violation_C"][row]),
+                    "predicted_peak_C": float(rows["governor/predicted_peak_C"][row]),
+                    "minutes_to_t_max": minutes if np.isfinite(minutes) else None,
+                    "name": self.joint_names,
+                    "joule_scale": rows["governor/joule_scale"][row],
+                    "joule_scale_pooled": float(rows["governor/joule_scale_pooled"][row]),
+                    "ambient_C": float(rows["governor/ambient_C"][row]),
+                },
+            )
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -98,6 +98,32 @@ OVERHEAT_SCHEMA = _object(
     },
     "Overheat protection state of one robot",
 )
+GOVERNOR_SCHEMA = _object(
+    "legged_thermal.Governor",
+    {
+        "mode": {"type": "string", "description": "walk, stand or lie"},
+        "scale": _number("Factor on the operator's command [-]"),
+        "command": _object(
+            "legged_thermal.Command",
+            {
+                "vx": _number("Operator's forward velocity command [m/s]"),
+                "vy": _number("Operator's lateral velocity command [m/s]"),
+                "yaw_rate": _number("Operator's yaw rate command [rad/s]"),
+            },
+            "The operator's command, before the governor",
+        ),
+        "violation_C": _number("Barrier violation of the prediction; > 0: slowing down [K]"),
+        "predicted_peak_C": _number("Hottest predicted motor over the horizon [degC]"),
+        "minutes_to_t_max": _number(
+            "Predicted time to T_max with the recent heat; null: beyond the grid [min]"
+        ),
+        "name": _NAMES,
+        "joule_scale": _numbers("Estimated factor on each motor's Joule coefficient [-]"),
+        "joule_scale_pooled": _number("One estimated Joule factor for all motors [-]"),
+        "ambient_C": _number("Estimated ambient temperature [degC]"),
+    },
+    "The run-time thermal governor of one robot",
+)
 _TIME = _object(
     "time",
     {
@@ -150,6 +176,10 @@ ROBOT_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
     "overheat": ("legged_thermal.Overheat", OVERHEAT_SCHEMA),
 }
 """Per-env channels: name (topic ``/env{i}/<name>``) -> (schema name, JSON schema)."""
+GOVERNOR_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
+    "governor": ("legged_thermal.Governor", GOVERNOR_SCHEMA)
+}
+"""The governor's per-env channel, written when a run has one (``RobotTelemetry(governor=True)``)."""
 
 
 def env_topic(env_id: int, name: str) -> str:
