@@ -17,6 +17,7 @@ import sys
 
 from legged_thermal.cli import (
     ArgumentParser,
+    add_governor_arguments,
     device_name,
     finite_float,
     non_negative_float,
@@ -80,6 +81,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--no-plots", action="store_true", help="skip the figures written after the run (a few seconds)"
     )
+    add_governor_arguments(parser)
     add_quiet_argument(parser)
     args = parser.parse_args(argv)
     if args.checkpoint and not args.task:

@@ -29,8 +29,10 @@ class _StepLoggers:
 
 def main(args: argparse.Namespace) -> int:
     """Play the policy of ``args``; returns the exit code."""
+    from legged_thermal.cli import governor_config
     from legged_thermal.interrupts import interrupt_on_sigterm
 
+    governor = governor_config(args)
     interrupt_on_sigterm()
     if args.video:  # before anything imports mujoco, which reads MUJOCO_GL at import
         from legged_thermal.eval.video import VideoUnavailableError, check_available, prefer_headless_gl
@@ -71,6 +73,7 @@ def main(args: argparse.Namespace) -> int:
         warmup_s=min(3.0, args.seconds / 4.0),
         backend=backend,
         terrain=args.terrain,
+        governor=governor,
     )
     if args.checkpoint:
         source = Path(args.checkpoint)
@@ -106,7 +109,8 @@ def main(args: argparse.Namespace) -> int:
                 print(f"play.py: --live: {error}", file=sys.stderr)
                 return 2
             print(f"live view: {live.url} (Foxglove: Open connection, Foxglove WebSocket)", flush=True)
-        loggers = [stack.enter_context(open_telemetry(mcap, env, live=live))]
+        telemetry = open_telemetry(mcap, env, live=live, governor=governor is not None)
+        loggers = [stack.enter_context(telemetry)]
         if args.video:
             from legged_thermal.eval.video import VideoRecorder
             from legged_thermal.sim.robot import a1_mjcf_path

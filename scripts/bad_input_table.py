@@ -120,6 +120,7 @@ CASES = [
         ("--payload -1", "negative payload", "'-1'"),
         ("--command 1,0", "command of two numbers", "'1,0'"),
         ("--command nan,0,0", "NaN command", "'nan,0,0'"),
+        ("--governor --governor-set horizon_s=-1", "negative governor horizon", "-1"),
         ("--checkpoint {tmp}/truncated.pt", "checkpoint without --task", "--task"),
         (f"--policy {{tmp}}/other_layout/policy.pt {CPU}", "policy of another layout", "history_length"),
         (f"--policy {{tmp}}/truncated_policy/policy.pt {CPU}", "truncated policy", "truncated_policy"),
@@ -143,6 +144,10 @@ CASES = [
         (f"--policy {{tmp}}/other_layout/policy.pt {CPU}", "policy of another layout", "history_length"),
         (f"{CPU} --set env.num_envs=-5", "negative env count (config)", "-5"),
         ("--joule-scale 0", "zero Joule scale", "'0'"),
+        ("--governor --governor-set margn_C=1.5", "unknown governor parameter", "margn_C"),
+        ("--governor --governor-set min_scale=2", "governor scale floor above 1", "2.0"),
+        ("--governor {tmp}/missing.toml", "missing governor file", "missing.toml"),
+        ("--governor-set margin_C=2", "governor override without --governor", "margin_C=2"),
     ),
     *_cases(
         "legged_thermal.eval.calibrate",

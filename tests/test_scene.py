@@ -31,7 +31,7 @@ from legged_thermal.telemetry.scene import (
     read_geometry,
     temperature_rgb,
 )
-from legged_thermal.telemetry.schemas import ROBOT_TOPICS, TF_TOPIC
+from legged_thermal.telemetry.schemas import GOVERNOR_TOPICS, ROBOT_TOPICS, TF_TOPIC
 
 ROOT = Path(__file__).resolve().parent.parent
 BLUE, GREEN, YELLOW, RED = (0.1, 0.3, 1.0), (0.1, 0.8, 0.3), (1.0, 0.85, 0.0), (1.0, 0.0, 0.0)
@@ -233,14 +233,19 @@ def test_shipped_layout_is_the_generated_one_and_reads_real_topics(geometry, tmp
     shipped = json.loads(resource_path("foxglove", "a1_thermal_layout.json").read_text())
     assert shipped == foxglove_layout(), "regenerate it: python -m legged_thermal.telemetry.layout"
     with McapWriter(tmp_path / "topics.mcap") as writer:
-        RobotTelemetry(writer, JOINT_NAMES, list(geometry.shapes), [0], scene=make_scene(geometry))
+        scene = make_scene(geometry)
+        RobotTelemetry(writer, JOINT_NAMES, list(geometry.shapes), [0], scene=scene, governor=True)
         written = set(writer.topics)
     assert layout_topics(shipped) <= written, layout_topics(shipped) - written
-    schemas = {f"/env0/{name}": schema for name, (_, schema) in ROBOT_TOPICS.items()}
+    topics = {**ROBOT_TOPICS, **GOVERNOR_TOPICS}
+    schemas = {f"/env0/{name}": schema for name, (_, schema) in topics.items()}
     for panel in shipped["configById"].values():
         for series in panel.get("paths", []):
             topic, field = series["value"].split(".", 1)
-            assert field.split("[")[0] in schemas[topic]["properties"], series["value"]
+            properties = schemas[topic]["properties"]
+            for part in field.split("[")[0].split("."):  # a nested field: command.vx
+                assert part in properties, series["value"]
+                properties = properties[part].get("properties", {})
     three_dee = shipped["configById"]["3D!robot"]
     assert three_dee["followTf"] == "env0/base" and {"/env0/scene", TERRAIN_TOPIC} <= set(three_dee["topics"])
 

@@ -138,9 +138,6 @@ class GovernorState:
     """Barrier violation v (N,) [K]; > 0: slowing down."""
     predicted_peak_C: torch.Tensor
     """Hottest predicted motor over the horizon (N,) [C]."""
-    minutes_to_t_max: torch.Tensor
-    """Predicted time until a motor reaches T_max with the recent heat held (N,) [min]; inf: not within
-    ``time_to_limit_max_min``."""
     joule_scale: torch.Tensor
     """Estimated Joule scale per motor (N, M) [-]."""
     joule_scale_pooled: torch.Tensor
@@ -211,13 +208,13 @@ class ThermalGovernor:
         self._scale = torch.ones(num_envs, **f64)
         self._mode = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self._unsafe_s = torch.zeros(num_envs, **f64)
-        inf = torch.full((num_envs,), math.inf, **f64)
+        self._start = torch.zeros(num_envs, n, **f64)
+        """Where the last decision's prediction started (N, n) [C]."""
         self.state = GovernorState(
             scale=self._scale.clone(),
             mode=self._mode.clone(),
             violation_C=torch.zeros(num_envs, **f64),
             predicted_peak_C=torch.zeros(num_envs, **f64),
-            minutes_to_t_max=inf,
             joule_scale=self.estimator.joule_scale,
             joule_scale_pooled=self.estimator.joule_scale_pooled,
             ambient_C=self.estimator.ambient,
@@ -260,6 +257,18 @@ class ThermalGovernor:
         state[:, : self._m] = torch.clamp(state[:, : self._m], reading - half, reading + half)
         return state
 
+    def minutes_to_t_max(self) -> torch.Tensor:
+        """Predicted time until a motor reaches T_max with the heat of the last decision held (N,) [min],
+        to ``time_to_limit_step_s``; 0 at or over T_max, inf: not within ``time_to_limit_max_min``. For the
+        log: computed when asked, not by :meth:`update`."""
+        future = self.predict(self._limit_A, self._limit_B, self._start).amax(dim=2)  # (N, P)
+        reached = future >= self.t_max
+        first = torch.where(reached.any(dim=1), reached.float().argmax(dim=1), -1)
+        minutes = torch.where(
+            first >= 0, self._limit_times[first.clamp(min=0)] / SECONDS_PER_MINUTE, math.inf
+        )
+        return torch.where(self._start[:, : self._m].amax(dim=1) >= self.t_max, 0.0, minutes)
+
     def update(
         self, motor_temperature: torch.Tensor, tau_rms: torch.Tensor, joint_speed: torch.Tensor
     ) -> torch.Tensor:
@@ -285,7 +294,7 @@ class ThermalGovernor:
         self.estimator.update(motor_temperature, tau_sq.sqrt(), speed)
         self._tau_sq += self._filter * (tau_sq - self._tau_sq)
         self._speed += self._filter * (speed - self._speed)
-        start = self.start_state(motor_temperature)
+        start = self._start = self.start_state(motor_temperature)
         now = start[:, None, : self._m]
         ahead = self.predict(self._horizon_A, self._horizon_B, start)
         violation = (ahead - self.t_limit + self._barrier_decay * (self.t_limit - now)).amax(dim=(1, 2))
@@ -314,20 +323,12 @@ class ThermalGovernor:
         self._mode = mode
         scale = torch.where(mode == WALK, self._scale, 0.0)
 
-        future = self.predict(self._limit_A, self._limit_B, start).amax(dim=2)  # (N, P)
-        reached = future >= self.t_max
-        first = torch.where(reached.any(dim=1), reached.float().argmax(dim=1), -1)
-        minutes = torch.where(
-            first >= 0, self._limit_times[first.clamp(min=0)] / SECONDS_PER_MINUTE, math.inf
-        )
-        minutes = torch.where(hottest >= self.t_max, 0.0, minutes)
         estimator = self.estimator
         self.state = GovernorState(
             scale=scale,
             mode=mode,
             violation_C=violation,
             predicted_peak_C=ahead.amax(dim=(1, 2)),
-            minutes_to_t_max=minutes,
             joule_scale=estimator.joule_scale,
             joule_scale_pooled=estimator.joule_scale_pooled,
             ambient_C=estimator.ambient,

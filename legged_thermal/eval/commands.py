@@ -22,6 +22,9 @@ row; a statistic without samples (no robot walked past the warm-up) is null.
 Progress: a bar over the commands' simulated time on stderr when it is a terminal
 (:class:`~legged_thermal.progress.SimProgress`; ``--quiet``: none). The table goes to stdout; with
 ``--json`` the last line is one JSON object (the rows, both command ranges and the run's provenance).
+With ``--governor`` the thermal governor scales each command at run time
+(:mod:`legged_thermal.eval.governed`): the errors stay those against the command as given, and each row
+gains the governor's statistics.
 """
 
 from __future__ import annotations
@@ -221,6 +224,8 @@ def run_command(
     stats.update(falls=int(tally.fell.sum()), tripped=int(tally.tripped.sum()))
     stats.update(nonfinite_resets=int(tally.blown_up.sum()))
     stats.update(tracking(trace, walking, command.velocity, start_step=tally.warmup_steps))
+    if tally.governed is not None:
+        stats["governor"] = tally.governed.summary(~tally.stopped, tally.lay_down, command.velocity[0])
     wall = round(time.perf_counter() - start, 1)
     return {**row, "num_envs": env.num_envs, **stats, "error": None, "wall_s": wall}
 
@@ -255,11 +260,13 @@ def format_table(rows: Iterable[dict[str, Any]]) -> str:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     names = [c.name for c in COMMANDS]
-    return table_parser(__doc__, kind="command", names=names, seconds=20.0).parse_args(argv)
+    parser = table_parser(__doc__, kind="command", names=names, seconds=20.0, governor=True)
+    return parser.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from legged_thermal.cli import governor_config
     from legged_thermal.device import default_device
     from legged_thermal.eval.scenario import policy_path
     from legged_thermal.interrupts import interrupt_on_sigterm
@@ -267,6 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     from legged_thermal.provenance import run_info
     from legged_thermal.sim import default_backend
 
+    governor = governor_config(args)
     source, spec = read_policy_spec(policy_path(args.policy))
     task = spec.get("task", "a1_thermal")
     ranges = {"training": training_ranges(task), "paper": paper_ranges()}
@@ -278,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
         num_envs=args.num_envs,
         seed=args.seed,
         backend=args.backend or default_backend(device),
+        governor=governor,
     )
     commands = [c for c in COMMANDS if args.command is None or c.name in args.command]
     start = time.perf_counter()

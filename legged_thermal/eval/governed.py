@@ -93,8 +93,9 @@ class GovernedCommand:
         self.bin_samples[b] += counted.sum()
         if (step + 1) % self.bin_steps == 0:
             self.bin_estimate[b] = torch.where(walking, state.joule_scale_pooled, math.nan).nanmean()
-            finite = walking & torch.isfinite(state.minutes_to_t_max)
-            self.bin_minutes[b] = torch.where(finite, state.minutes_to_t_max, math.nan).nanmean()
+            minutes = governor.minutes_to_t_max()
+            finite = walking & torch.isfinite(minutes)
+            self.bin_minutes[b] = torch.where(finite, minutes, math.nan).nanmean()
         if step == self.check_step:
             self.checked = self.estimates(walking)
         return (state.mode == LIE) & walking
@@ -108,7 +109,7 @@ class GovernedCommand:
             "command": self.command.expand(self.env.num_envs, 3),
             "violation_C": state.violation_C,
             "predicted_peak_C": state.predicted_peak_C,
-            "minutes_to_t_max": state.minutes_to_t_max,
+            "minutes_to_t_max": self.governor.minutes_to_t_max(),
             "joule_scale": state.joule_scale,
             "joule_scale_pooled": state.joule_scale_pooled,
             "ambient_C": state.ambient_C,

@@ -56,13 +56,14 @@ def controller_overrides(spec: dict[str, Any]) -> list[str]:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    from legged_thermal.cli import ArgumentParser, positive_float, positive_int
+    from legged_thermal.cli import ArgumentParser, add_governor_arguments, positive_float, positive_int
     from legged_thermal.progress import add_quiet_argument
 
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", help=POLICY_HELP)
     p.add_argument("--minutes", type=positive_float, default=30.0, help="simulated minutes (default 30)")
     p.add_argument("--num-envs", type=positive_int, default=16, help="robots (default 16)")
+    add_governor_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     add_quiet_argument(p)
     return p.parse_args(argv)
@@ -70,6 +71,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from legged_thermal.cli import governor_config
     from legged_thermal.eval.endurance import evaluate, print_result
     from legged_thermal.eval.scenario import Scenario, policy_path
     from legged_thermal.interrupts import interrupt_on_sigterm
@@ -77,9 +79,12 @@ def main(argv: list[str] | None = None) -> int:
     from legged_thermal.resources import resource_path
     from legged_thermal.sim.robot import robot_mjcf_path
 
+    governor = governor_config(args)
     source, spec = read_policy_spec(policy_path(args.policy))
     interrupt_on_sigterm()
-    scenario = Scenario(minutes=args.minutes, num_envs=args.num_envs, backend="mujoco", robot=ROBOT)
+    scenario = Scenario(
+        minutes=args.minutes, num_envs=args.num_envs, backend="mujoco", robot=ROBOT, governor=governor
+    )
     progress = False if args.quiet else None
     result = evaluate(source, scenario, "cpu", extra=controller_overrides(spec), progress=progress)
     mjcf = robot_mjcf_path(ROBOT)

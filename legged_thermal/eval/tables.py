@@ -9,13 +9,23 @@ from typing import Any
 from legged_thermal.eval.scenario import POLICY_HELP
 
 
-def table_parser(doc: str | None, *, kind: str, names: list[str], seconds: float) -> Any:
+def table_parser(
+    doc: str | None, *, kind: str, names: list[str], seconds: float, governor: bool = False
+) -> Any:
     """The parser of a table over named rows of short rollouts (robustness conditions, commands):
     ``--policy``, ``--seconds`` (default ``seconds``) and ``--num-envs`` per row, ``--KIND NAME``
-    (repeatable, one of ``names``), ``--device``, ``--backend``, ``--seed``, ``--json``, ``--quiet``."""
+    (repeatable, one of ``names``), ``--device``, ``--backend``, ``--seed``, ``--json``, ``--quiet``;
+    with ``governor`` the thermal governor's flags too
+    (:func:`~legged_thermal.cli.add_governor_arguments`)."""
     import argparse
 
-    from legged_thermal.cli import ArgumentParser, device_name, positive_float, positive_int
+    from legged_thermal.cli import (
+        ArgumentParser,
+        add_governor_arguments,
+        device_name,
+        positive_float,
+        positive_int,
+    )
     from legged_thermal.progress import add_quiet_argument
     from legged_thermal.sim import BACKENDS
 
@@ -40,6 +50,8 @@ def table_parser(doc: str | None, *, kind: str, names: list[str], seconds: float
         "--backend", choices=BACKENDS, help="simulator (default mujoco on the CPU, newton otherwise)"
     )
     p.add_argument("--seed", type=int, default=0)
+    if governor:
+        add_governor_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     add_quiet_argument(p)
     return p

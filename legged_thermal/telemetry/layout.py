@@ -1,8 +1,10 @@
 """The Foxglove layout shipped in ``resources/foxglove/a1_thermal_layout.json``, and how it is made.
 
 The layout opens a 3D view following ``env0/base`` (the robot from ``/env0/scene`` on the ``/tf`` frames,
-the ground from ``/terrain``) beside three plots: the twelve motor temperatures, the twelve joint
-torques and the velocity tracking (commanded against measured v_x, v_y and yaw rate). Import it in the
+the ground from ``/terrain``) beside five plots: the twelve motor temperatures, the twelve joint
+torques, the velocity tracking (commanded against measured v_x, v_y and yaw rate) and, of a run with the
+thermal governor (``--governor``), its command (the operator's v_x, the governed one, the scale and the
+estimated Joule scale) and its predicted minutes to T_max. Import it in the
 Foxglove app with "Layouts" -> "Import from file", then open a play MCAP or the ``--live`` connection.
 
 The file is in the format that the app exports and imports (``configById`` and a split tree); each
@@ -80,6 +82,7 @@ def foxglove_layout(env_id: int = 0, joint_names: Sequence[str] = JOINT_NAMES) -
     temperature = env_topic(env_id, "motor_temperature")
     joints = env_topic(env_id, "joint_states")
     command, base = env_topic(env_id, "command"), env_topic(env_id, "base")
+    governor = env_topic(env_id, "governor")
     panels = {
         "3D!robot": three_dee | {"foxglovePanelTitle": "Robot: motors blue at ambient to red at T_max"},
         "Plot!temperature": _plot(
@@ -103,6 +106,20 @@ def foxglove_layout(env_id: int = 0, joint_names: Sequence[str] = JOINT_NAMES) -
             "velocity [m/s], yaw rate [rad/s]",
         )
         | {"foxglovePanelTitle": "Velocity tracking"},
+        "Plot!governor": _plot(
+            [
+                (f"{governor}.command.vx", "v_x operator"),
+                (f"{command}.vx", "v_x governed"),
+                (f"{governor}.scale", "scale"),
+                (f"{governor}.joule_scale_pooled", "Joule scale estimate"),
+            ],
+            "v_x [m/s], factors [-]",
+        )
+        | {"foxglovePanelTitle": "Thermal governor (--governor)"},
+        "Plot!governor_time": _plot(
+            [(f"{governor}.minutes_to_t_max", "predicted minutes to T_max")], "time to T_max [min]"
+        )
+        | {"foxglovePanelTitle": "Predicted time to T_max (--governor)"},
     }
     plots = {
         "direction": "column",
@@ -110,10 +127,20 @@ def foxglove_layout(env_id: int = 0, joint_names: Sequence[str] = JOINT_NAMES) -
         "second": {
             "direction": "column",
             "first": "Plot!torque",
-            "second": "Plot!tracking",
-            "splitPercentage": 50,
+            "second": {
+                "direction": "column",
+                "first": "Plot!tracking",
+                "second": {
+                    "direction": "row",
+                    "first": "Plot!governor",
+                    "second": "Plot!governor_time",
+                    "splitPercentage": 60,
+                },
+                "splitPercentage": 50,
+            },
+            "splitPercentage": 33,
         },
-        "splitPercentage": 34,
+        "splitPercentage": 25,
     }
     return {
         "configById": panels,
