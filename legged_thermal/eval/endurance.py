@@ -187,13 +187,10 @@ def summary_line(result: dict[str, Any]) -> str:
         f"hottest {result['hottest_motor']}, "
         f"v_x {_number(result['vx_mean'])} m/s (error {_number(result['vx_error_mean'])})"
     )
-    governor = result.get("governor")
-    if governor is not None:
-        end = governor["estimate_end"]
-        line += (
-            f"; governor: command x {_number(governor['scale_mean'])}, lay down {governor['lay_down']}, "
-            f"Joule scale estimate {_number(None if end is None else end['joule_scale_pooled'])}"
-        )
+    if result.get("governor") is not None:
+        from legged_thermal.eval.governed import summary_text
+
+        line += f"; {summary_text(result['governor'])}"
     return line
 
 

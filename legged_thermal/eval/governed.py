@@ -169,4 +169,20 @@ class GovernedCommand:
         }
 
 
-__all__ = ["ESTIMATE_CHECK_MIN", "GovernedCommand"]
+def summary_text(governor: dict[str, Any]) -> str:
+    """A result's ``governor`` section in a few words: the mean factor on the command, the robots laid
+    down and the pooled Joule estimate after 5 minutes and at the end (``n/a``: none walked then)."""
+
+    def estimate(key: str) -> str:
+        value = governor[key]
+        return "n/a" if value is None else f"{value['joule_scale_pooled']:.3f}"
+
+    scale = governor["scale_mean"]
+    return (
+        f"governor: command x {'n/a' if scale is None else f'{scale:.3f}'}, "
+        f"lay down {governor['lay_down']}, "
+        f"Joule scale estimate {estimate('estimate_5min')} at 5 min, {estimate('estimate_end')} at the end"
+    )
+
+
+__all__ = ["ESTIMATE_CHECK_MIN", "GovernedCommand", "summary_text"]

@@ -172,14 +172,10 @@ def table_line(row: dict[str, Any]) -> str:
         f"v_x first/last 5 min {number(row['vx_first_5min'])}/{number(row['vx_last_5min'])} m/s  "
         f"hottest {row['hottest_motor']} {row['hottest_peak_C']:.1f} C"
     )
-    governor = row.get("governor")
-    if governor is not None:
-        check = governor["estimate_5min"]
-        line += (
-            f"  governor: v_x mean {number(row['vx_mean'])} m/s, command x {number(governor['scale_mean'])}, "
-            f"lay down {governor['lay_down']}, Joule estimate at 5 min "
-            f"{number(None if check is None else check['joule_scale_pooled'])}"
-        )
+    if row.get("governor") is not None:
+        from legged_thermal.eval.governed import summary_text
+
+        line += f"  v_x mean {number(row['vx_mean'])} m/s, {summary_text(row['governor'])}"
     return line
 
 
