@@ -3,6 +3,7 @@ it inverts, hysteresis, monotonicity, the fallbacks in order, its config and fla
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -232,6 +233,7 @@ def test_endurance_with_the_governor_end_to_end(tmp_path) -> None:
     """Two robots, 12 s, Joule x 1.5, with telemetry: the result and the MCAP hold the governor's state."""
     from legged_thermal.eval.endurance import evaluate
     from legged_thermal.eval.scenario import Scenario, policy_path
+    from legged_thermal.eval.thermal_mismatch import saved_rows
     from legged_thermal.telemetry import read_mcap
 
     scenario = Scenario(
@@ -245,6 +247,8 @@ def test_endurance_with_the_governor_end_to_end(tmp_path) -> None:
     low, high = governor["config"]["estimator"]["joule_scale_bounds"]
     assert low <= governor["estimate_end"]["joule_scale_pooled"] <= high  # 12 s are too few to tell more
     assert len(governor["trace"]["vx_command"]) == len(result["trace"]["t_min"])
+    (row,) = saved_rows(json.dumps(result))  # the mismatch figure's row, drawn from this result
+    assert row["policy"] == "a1_thermal" and row["fields"] == {"joule_scale": 1.5} and row["governor"]
     messages = read_mcap(mcap, topics=["/env0/governor"])["/env0/governor"]
     assert len(messages) == 12 and {m["mode"] for _, m in messages} == {"walk"}
     assert messages[-1][1]["command"]["vx"] == 1.0 and len(messages[-1][1]["joule_scale"]) == 12

@@ -17,7 +17,8 @@ command (dashed, under the speed) and a row of the Joule scale it estimated (the
 A condition is ``nominal`` or ``KEY=VALUE[,KEY=VALUE...]`` over :data:`CONDITION_FIELDS`, e.g.
 ``--condition joule_scale=1.3,ambient=30``. With ``--json`` the last line is one JSON object (the rows, each
 with its run's trace); ``--replot FILE`` draws the figure from such a line saved to FILE, without running;
-repeated, from the rows of every file in turn (runs made one policy or one condition at a time).
+repeated, from the rows of every file in turn (runs made one policy or one condition at a time); a file
+may also hold an endurance result (``python -m legged_thermal.eval.endurance ... --json``), one row.
 """
 
 from __future__ import annotations
@@ -148,14 +149,41 @@ def run_conditions(
     rows = []
     for name, source in sources.items():
         for fields in conditions:
-            result = evaluate(source, dataclasses.replace(base, **fields), device)
-            row = {"policy": name, "condition": condition_label(fields), "fields": fields}
-            row.update({key: result[key] for key in ROW_KEYS})
-            row["hottest_peak_C"] = result["max_temperature_C"][result["hottest_motor"]]
-            row["joule_coeff"] = result["scenario"]["joule_coeff"]
+            row = endurance_row(name, fields, evaluate(source, dataclasses.replace(base, **fields), device))
             rows.append(row)
             print(table_line(row), flush=True)
     return rows
+
+
+def endurance_row(name: str, fields: dict[str, float], result: dict[str, Any]) -> dict[str, Any]:
+    """The row of policy ``name`` under condition ``fields`` from its endurance ``result``."""
+    row: dict[str, Any] = {"policy": name, "condition": condition_label(fields), "fields": fields}
+    row.update({key: result.get(key) for key in ROW_KEYS})
+    row["hottest_peak_C"] = result["max_temperature_C"][result["hottest_motor"]]
+    row["joule_coeff"] = result["scenario"]["joule_coeff"]
+    return row
+
+
+def saved_rows(text: str) -> list[dict[str, Any]]:
+    """The rows of a saved ``--json`` line of this tool, or the one row of an endurance result's.
+
+    Raises:
+        ValueError, KeyError, IndexError, TypeError: ``text`` is neither.
+    """
+    from legged_thermal.eval.scenario import Scenario
+
+    saved = json.loads(text.strip().splitlines()[-1])
+    if "rows" in saved:
+        return saved["rows"]
+    scenario, default = saved["scenario"], Scenario()
+    given = {
+        "payload": scenario["payload_kg"],
+        "ambient": scenario["ambient_C"],
+        "init_temp": scenario["init_temp_C"],
+        **{key: scenario[key] for key in POSITIVE_FIELDS},
+    }
+    fields = {key: value for key, value in given.items() if value != getattr(default, key)}
+    return [endurance_row(Path(saved["policy"]).parent.name, fields, saved)]
 
 
 def table_line(row: dict[str, Any]) -> str:
@@ -189,8 +217,11 @@ def plot_mismatch(rows: Sequence[dict[str, Any]], out: str | Path) -> Path:
 
     from legged_thermal.eval.plots import save_figure
 
+    def label(row: dict[str, Any]) -> str:
+        return row["policy"] + (" + governor" if row.get("governor") else "")
+
     conditions = list(dict.fromkeys(row["condition"] for row in rows))
-    policies = list(dict.fromkeys(row["policy"] for row in rows))
+    policies = list(dict.fromkeys(label(row) for row in rows))
     governed = any(row.get("governor") for row in rows)
     num_rows = 3 if governed else 2
     fig, axes = plt.subplots(
@@ -208,9 +239,9 @@ def plot_mismatch(rows: Sequence[dict[str, Any]], out: str | Path) -> Path:
 
     for row in rows:
         speed_ax, temperature_ax = axes[:2, conditions.index(row["condition"])]
-        colour = f"C{policies.index(row['policy'])}"
+        colour = f"C{policies.index(label(row))}"
         trace = row["trace"]
-        (handles[row["policy"]],) = speed_ax.plot(trace["t_min"], values(trace["vx_mean"]), color=colour)
+        (handles[label(row)],) = speed_ax.plot(trace["t_min"], values(trace["vx_mean"]), color=colour)
         temperature_ax.plot(trace["t_min"], values(trace["hottest_C"]), color=colour)
         speed_ax.axhline(row["vx_command"], color="0.5", linestyle=":", linewidth=0.8)
         temperature_ax.axhline(row["t_protect_C"], color="k", linestyle="--", linewidth=0.8)
@@ -245,9 +276,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         rows = []
         for file in args.replot:
             try:
-                rows += json.loads(Path(file).read_text().strip().splitlines()[-1])["rows"]
+                rows += saved_rows(Path(file).read_text())
             except (OSError, ValueError, KeyError, IndexError, TypeError):  # unreadable, not JSON, not rows
-                raise InputError(f"--replot {file}: expected a saved --json line of this tool") from None
+                raise InputError(
+                    f"--replot {file}: expected a saved --json line of this tool or of an endurance run"
+                ) from None
         print(plot_mismatch(rows, args.out))
         return 0
     from legged_thermal.cli import governor_config
