@@ -165,8 +165,8 @@ def test_scale_is_monotone_in_temperature() -> None:
 
 def test_fallbacks_come_in_order_and_walking_resumes_once_cooled() -> None:
     """Hot and heating: the scale falls to its floor, then the robot stands, then lies down, each after
-    the fallback delay; cooled by the resume margin, it walks again at the floor. A motor within the
-    emergency margin of T_max lies down at once."""
+    the fallback delay; cooled by the resume margin under T_lim and under the 58.5 C at which it stopped
+    walking, it walks again at the floor. A motor within the emergency margin of T_max lies down at once."""
     cfg = GovernorConfig()
     g = governor(estimator=FROZEN)
     g.reset(torch.ones(1, dtype=torch.bool), torch.tensor([[58.5]]))
@@ -181,7 +181,10 @@ def test_fallbacks_come_in_order_and_walking_resumes_once_cooled() -> None:
     assert (changes[0] - floor_at) * DT == pytest.approx(cfg.fallback_delay_s, abs=2 * DT)
     assert (changes[1] - changes[0]) * DT == pytest.approx(cfg.fallback_delay_s, abs=2 * DT)
     assert scales[-1] == 0.0
-    cool = 60.0 - cfg.margin_C - cfg.resume_margin_C - 0.1
+    not_yet = 60.0 - cfg.margin_C - cfg.resume_margin_C - 0.1  # under T_lim by the margin, not under 58.5
+    g.update(torch.tensor([[not_yet]]), torch.tensor([[0.0]]), torch.zeros(1, 1))
+    assert int(g.state.mode[0]) == LIE
+    cool = 58.5 - cfg.resume_margin_C - 0.1
     scale = g.update(torch.tensor([[cool]]), torch.tensor([[0.0]]), torch.zeros(1, 1))
     assert int(g.state.mode[0]) == WALK and float(scale[0]) == cfg.min_scale
     hot = 60.0 - cfg.emergency_margin_C

@@ -25,8 +25,8 @@ fast rise binds, near it the prediction must stay under T_lim.
 Fallbacks, in order (``mode``): walking with s in [``min_scale``, 1]; standing (s = 0) once s has sat at
 ``min_scale`` with v > 0 for ``fallback_delay_s``; lying down once standing has been unsafe as long, or at
 once when a motor comes within ``emergency_margin_C`` of T_max. From standing or lying down it walks
-again, at ``min_scale``, once the hottest motor is ``resume_margin_C`` under T_lim: minutes later, so the
-modes do not chatter.
+again, at ``min_scale``, once the hottest motor has cooled ``resume_margin_C`` under T_lim and under its
+temperature when walking stopped: minutes later, so the modes do not chatter.
 """
 
 from __future__ import annotations
@@ -78,7 +78,8 @@ class GovernorConfig:
     """How long a mode must be unsafe before the next fallback [s]: longer than ``heat_filter_s``, so that
     the prediction has seen the slower gait's heat."""
     resume_margin_C: float = 3.0
-    """Standing or lying down ends when the hottest motor is this far under T_lim [K]."""
+    """Standing or lying down ends when the hottest motor is this far under T_lim and under its
+    temperature when walking stopped [K]."""
     emergency_margin_C: float = 0.3
     """A motor this close to T_max lies the robot down at once [K]."""
     period_s: float = 0.1
@@ -208,6 +209,8 @@ class ThermalGovernor:
         self._scale = torch.ones(num_envs, **f64)
         self._mode = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self._unsafe_s = torch.zeros(num_envs, **f64)
+        self._stopped_C = torch.full((num_envs,), self.t_limit, **f64)
+        """Hottest motor when walking last stopped, at most T_lim (N,) [C]: resuming needs it cooled."""
         self._start = torch.zeros(num_envs, n, **f64)
         """Where the last decision's prediction started (N, n) [C]."""
         self.state = GovernorState(
@@ -230,6 +233,7 @@ class ThermalGovernor:
         self._scale.masked_fill_(mask, 1.0)
         self._mode.masked_fill_(mask, WALK)
         self._unsafe_s.masked_fill_(mask, 0.0)
+        self._stopped_C.masked_fill_(mask, self.t_limit)
 
     def heat(self) -> torch.Tensor:
         """The heat the prediction holds per node (N, n) [W]: each motor's filtered tau_rms^2 times its
@@ -312,7 +316,8 @@ class ThermalGovernor:
         self._unsafe_s = torch.where(unsafe, self._unsafe_s + dt, 0.0)
         due = self._unsafe_s >= cfg.fallback_delay_s
         emergency = hottest >= self.t_max - cfg.emergency_margin_C
-        cooled = ~walking & (hottest <= self.t_limit - cfg.resume_margin_C)
+        self._stopped_C = torch.where(walking, hottest.clamp(max=self.t_limit), self._stopped_C)
+        cooled = ~walking & (hottest <= self._stopped_C - cfg.resume_margin_C)
         mode = torch.where(cooled, WALK, self._mode)
         mode = torch.where(due, (self._mode + 1).clamp(max=LIE), mode)
         mode = torch.where(emergency, LIE, mode)
