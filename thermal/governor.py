@@ -55,6 +55,9 @@ class GovernorConfig:
 
     margin_C: float = 1.0
     """T_lim = T_max - margin [K]: room for the prediction's error and the reading's quantum."""
+    period_s: float = 0.1
+    """Period of the governor's decisions and of the estimator's steps [s]; the control steps between
+    add to the mean squared torques and joint speeds of the period."""
     horizon_s: float = 120.0
     """Longest prediction time [s]; the barrier is checked at ``horizon_points`` points up to it."""
     horizon_points: int = 8
@@ -82,9 +85,6 @@ class GovernorConfig:
     temperature when walking stopped [K]."""
     emergency_margin_C: float = 0.3
     """A motor this close to T_max lies the robot down at once [K]."""
-    period_s: float = 0.1
-    """Period of the governor's decisions and of the estimator's steps [s]; the control steps between
-    add to the mean squared torques and joint speeds of the period."""
     reading_quantum_C: float = 1.0
     """Resolution of the temperature readings [K] (the A1 reports whole degrees): the prediction starts
     from the model's state with each motor moved into its reading's quantum."""
