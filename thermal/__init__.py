@@ -4,6 +4,8 @@
 - :mod:`.network`: :class:`ThermalNetwork`, the batched ZOH-discretised model used in the env.
 - :mod:`.cbf`: the barrier of the thermal reward and gamma_T from eq. 8 (torch only).
 - :mod:`.sysid`: least-squares identification of grouped parameters from traces.
+- :mod:`.online`: the online estimate of each motor's Joule coefficient and the ambient, while walking.
+- :mod:`.governor`: the run-time thermal governor that scales the command (torch only).
 
 Names are loaded lazily, so importing the package (or ``--help`` of its CLI) does not import torch.
 """
@@ -24,6 +26,11 @@ _EXPORTS = {
     "cbf_barrier": "cbf",
     "FitResult": "sysid",
     "fit_thermal_params": "sysid",
+    "EstimatorConfig": "online",
+    "OnlineThermalEstimator": "online",
+    "GovernorConfig": "governor",
+    "ThermalGovernor": "governor",
+    "load_governor_config": "governor",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -235,7 +235,7 @@ class ThermalGovernor:
         self._unsafe_s.masked_fill_(mask, 0.0)
         self._stopped_C.masked_fill_(mask, self.t_limit)
 
-    def heat(self) -> torch.Tensor:
+    def _heat(self) -> torch.Tensor:
         """The heat the prediction holds per node (N, n) [W]: each motor's filtered tau_rms^2 times its
         estimated Joule coefficient, its friction heat and the constant heat."""
         joule = self.params.joule_coeff * self.estimator.joule_scale * self._tau_sq
@@ -244,10 +244,10 @@ class ThermalGovernor:
         heat[:, : self._m] += motor
         return heat
 
-    def predict(self, A: torch.Tensor, B: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
+    def _predict(self, A: torch.Tensor, B: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
         """Motor temperatures (N, P, M) [C] at the P times of ``(A, B)`` (P, n, n), (P, n, n + 1) from the
-        node temperatures ``start`` (N, n) [C], with :meth:`heat` and the estimated ambient held."""
-        inputs = torch.cat([self.heat(), self.estimator.ambient.unsqueeze(1)], dim=1)
+        node temperatures ``start`` (N, n) [C], with :meth:`_heat` and the estimated ambient held."""
+        inputs = torch.cat([self._heat(), self.estimator.ambient.unsqueeze(1)], dim=1)
         x = torch.einsum("pij,nj->npi", A, start) + torch.einsum("pij,nj->npi", B, inputs)
         return x[..., : self._m]
 
@@ -265,7 +265,7 @@ class ThermalGovernor:
         """Predicted time until a motor reaches T_max with the heat of the last decision held (N,) [min],
         to ``time_to_limit_step_s``; 0 at or over T_max, inf: not within ``time_to_limit_max_min``. For the
         log: computed when asked, not by :meth:`update`."""
-        future = self.predict(self._limit_A, self._limit_B, self._start).amax(dim=2)  # (N, P)
+        future = self._predict(self._limit_A, self._limit_B, self._start).amax(dim=2)  # (N, P)
         reached = future >= self.t_max
         first = torch.where(reached.any(dim=1), reached.float().argmax(dim=1), -1)
         minutes = torch.where(
@@ -300,7 +300,7 @@ class ThermalGovernor:
         self._speed += self._filter * (speed - self._speed)
         start = self._start = self.start_state(motor_temperature)
         now = start[:, None, : self._m]
-        ahead = self.predict(self._horizon_A, self._horizon_B, start)
+        ahead = self._predict(self._horizon_A, self._horizon_B, start)
         violation = (ahead - self.t_limit + self._barrier_decay * (self.t_limit - now)).amax(dim=(1, 2))
         hottest = start[:, : self._m].amax(dim=1)
 
