@@ -33,6 +33,7 @@ from legged_thermal.sim import default_backend
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from legged_thermal.cli import (
         ArgumentParser,
+        add_governor_arguments,
         device_name,
         finite_float,
         non_negative_float,
@@ -96,6 +97,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--mcap-every", type=positive_int, default=5, help="log every N-th control step (default 5)"
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="task config override")
+    add_governor_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     add_quiet_argument(p)
     return p.parse_args(argv)
@@ -143,10 +145,12 @@ def evaluate(
         + (", rough ground" if scenario.terrain == "rough" else "")
         + (f", robot model {scenario.robot}" if scenario.robot != "a1" else "")
         + "".join(f", {name} {factor:g}" for name, factor in scales.items() if factor != 1.0)
+        + (", thermal governor on" if scenario.governor is not None else "")
     )
     start = time.perf_counter()
     bar = SimProgress(scenario.minutes * 60.0, desc="endurance", enabled=progress)
-    with open_telemetry(mcap, env) as telemetry, bar:
+    governed = scenario.governor is not None
+    with open_telemetry(mcap, env, governor=governed) as telemetry, bar:
         result = run(
             env,
             policy,
@@ -181,12 +185,17 @@ def summary_line(result: dict[str, Any]) -> str:
     def stopped(count: int, median: float | None) -> str:
         return f"{count}/{n}" + ("" if median is None else f" (median {median} min)")
 
-    return (
+    line = (
         f"tripped protection {stopped(result['tripped'], result['minutes_to_protection'])}, "
         f"fell {stopped(result['falls'], result['minutes_to_fall'])}, "
         f"hottest {result['hottest_motor']}, "
         f"v_x {_number(result['vx_mean'])} m/s (error {_number(result['vx_error_mean'])})"
     )
+    if result.get("governor") is not None:
+        from legged_thermal.eval.governed import summary_text
+
+        line += f"; {summary_text(result['governor'])}"
+    return line
 
 
 def _number(value: float | None) -> str:
@@ -203,9 +212,11 @@ def print_result(result: dict[str, Any], *, as_json: bool) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from legged_thermal.cli import governor_config
     from legged_thermal.device import default_device
     from legged_thermal.interrupts import interrupt_on_sigterm
 
+    governor = governor_config(args)
     interrupt_on_sigterm()
     device = args.device or default_device()
     scenario = Scenario(
@@ -222,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
         joule_scale=args.joule_scale,
         capacitance_scale=args.capacitance_scale,
         ambient_resistance_scale=args.ambient_resistance_scale,
+        governor=governor,
     )
     result = evaluate(
         policy_path(args.policy),
