@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 DEFAULT_CONDITIONS = ("nominal", "joule_scale=0.7", "joule_scale=1.3", "joule_scale=1.5", "ambient=35")
-"""Issue 26's conditions."""
+"""The table's conditions: the nominal model, motors heating 30 % less to 50 % more, a 35 C day."""
 CONDITION_FIELDS = {
     "joule_scale": "factor on every motor's Joule coefficient",
     "capacitance_scale": "factor on every motor's heat capacity",
