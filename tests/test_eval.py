@@ -89,6 +89,23 @@ def test_endurance_on_rough_ground(exported_policy: Path, capsys: pytest.Capture
     assert error.value.code == 2
 
 
+@pytest.mark.parametrize("task", ["a1_thermal", "a1_baseline"])
+def test_every_robot_gets_the_scenario_command(task: str) -> None:
+    """No standing, turning-in-place or small-command draws of the training task reach the evaluation."""
+    import torch
+
+    from legged_thermal.config import build
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+    from legged_thermal.envs.config import TaskConfig
+    from legged_thermal.envs.tasks import TASKS
+    from legged_thermal.eval.scenario import Scenario, scenario_overrides
+
+    scenario = Scenario(num_envs=64, command=(0.05, 0.02, 0.5))
+    env = A1ThermalEnv(build(TaskConfig, TASKS.get(task).files(), scenario_overrides(scenario)), device="cpu")
+    env._resample_commands(torch.ones(env.num_envs, dtype=torch.bool))
+    assert torch.allclose(env.commands, torch.tensor([scenario.command] * env.num_envs))
+
+
 def test_protection_ends_the_run(exported_policy: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Motors that start above the protection threshold stop every robot at the first step."""
     endurance_main(

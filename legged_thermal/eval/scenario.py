@@ -151,6 +151,7 @@ def scenario_overrides(scenario: Scenario) -> list[str]:
         f"env.commands.ang_vel_yaw=[{yaw}, {yaw}]",
         "env.commands.resample_time_s=0.0",
         "env.commands.standing_fraction=0.0",
+        "env.commands.turning_fraction=0.0",
         "env.commands.small_command_threshold=0.0",
         f"env.thermal.initial_temperature={scenario.init_temp}",
         f"env.thermal.ambient={scenario.ambient}",
