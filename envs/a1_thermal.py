@@ -120,6 +120,9 @@ class A1ThermalEnv(VecEnv):
         self.foot_air_time = torch.zeros(n, 4, device=dev)
         self.last_foot_contact = torch.zeros(n, 4, dtype=torch.bool, device=dev)
         self.commands = torch.zeros(n, 3, device=dev)
+        self.resting = torch.zeros(n, dtype=torch.bool, device=dev)
+        """(N,) bool: robots lying down on purpose (a governor's rest, set in place by the evaluation): a low
+        trunk and trunk or thigh contact do not end their episodes, a tilt still does."""
         self.reported_temperature = torch.zeros(n, joints, device=dev)
         self.history = torch.zeros(n, env_cfg.observations.history_length, self.frame_dim, device=dev)
         # State written by the randomisation terms (nominal values when a term is disabled).
@@ -273,6 +276,7 @@ class A1ThermalEnv(VecEnv):
             buffer.masked_fill_(per_env, 0.0)
         assign_rows(self.last_joint_vel, env_mask, joint_vel)
         self.last_foot_contact.masked_fill_(per_env, False)
+        self.resting.masked_fill_(env_mask, False)
         self._resample_commands(env_mask)
         return log
 
@@ -363,11 +367,10 @@ class A1ThermalEnv(VecEnv):
     def _terminated(self) -> torch.Tensor:
         """(N,) bool: the episode ends by a failure this step (not a time-out)."""
         t = self.cfg.env.terminations
-        done = self.sim.base_height < t.min_base_height
-        done |= -self.sim.projected_gravity_b[:, 2] < t.max_tilt_cos
+        low = self.sim.base_height < t.min_base_height
         if t.contact_bodies:
-            done |= self.sim.trunk_contact | self.sim.thigh_contact.any(dim=1)
-        return done
+            low |= self.sim.trunk_contact | self.sim.thigh_contact.any(dim=1)
+        return (-self.sim.projected_gravity_b[:, 2] < t.max_tilt_cos) | (low & ~self.resting)
 
     def _step_log(self, data: StepData) -> dict[str, torch.Tensor]:
         temperature = data.motor_temperature

@@ -222,3 +222,21 @@ def test_torch_and_onnx_runtimes_agree(tmp_path: Path) -> None:
     np.testing.assert_allclose(onnx_policy(obs), torch_policy(obs), atol=1e-4)
     with pytest.raises(Exception, match="does not take the 57 inputs"):
         load_policy_function(tmp_path / "policy.pt", "torch", 57)
+
+
+def test_robot_governor_keeps_under_the_overheat_threshold_and_lies_down_at_it() -> None:
+    """The robot's governor: T_max is the controller's overheat threshold; cool motors keep the command,
+    a reading past it (a motor surely within the emergency margin) lies the robot down at the next
+    decision."""
+    from legged_thermal.deploy.governing import robot_governor
+    from legged_thermal.thermal.governor import GovernorConfig
+
+    config = GovernorConfig()
+    governor = robot_governor(POLICY, safety.SafetyConfig(temperature_margin_C=2.0), config)
+    assert governor.governor.t_max == SPEC["t_max_C"] - 2.0 and governor.rest == config.rest
+    tau, speed = np.full(12, 3.0), np.full(12, 5.0)
+    scales = [governor.update(np.full(12, 35.0), tau, speed) for _ in range(25)]
+    assert scales == [1.0] * 25 and not governor.lying
+    hot = np.full(12, SPEC["t_max_C"] - 1.0)  # whole degrees, as the A1 reads them: at least 58.5 C
+    scales = [governor.update(hot, tau, speed) for _ in range(5)]  # one decision: 0.1 s, 5 periods
+    assert governor.lying and scales[-1] == 0.0

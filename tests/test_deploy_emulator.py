@@ -4,6 +4,7 @@ bad input that leaves the robot damped, the network's faults, the MCAP log and t
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from legged_thermal.deploy.emulated_robot import POS_STOP, NetworkFaults, _Link
 from legged_thermal.deploy.session import connect_emulator, run_policy
 from legged_thermal.errors import InputError
 from legged_thermal.resources import shipped_policy
+from legged_thermal.thermal.governor import RestConfig
 
 POLICY = shipped_policy("a1_thermal")
 SPEC = json.loads(POLICY.with_name("policy.json").read_text())
@@ -233,17 +235,76 @@ def test_governor_hook_scales_the_command(tmp_path: Path) -> None:
     from legged_thermal.telemetry import load_robot_log
 
     class HalfSpeed:
-        def __init__(self) -> None:
-            self.calls: list[tuple[np.ndarray, np.ndarray, float]] = []
+        rest = RestConfig()
+        lying = False
 
-        def update(self, motor_temperature_C: np.ndarray, command: np.ndarray, dt_s: float) -> float:
-            self.calls.append((motor_temperature_C, command.copy(), dt_s))
+        def __init__(self) -> None:
+            self.calls: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+        def update(
+            self, motor_temperature_C: np.ndarray, tau_rms_Nm: np.ndarray, joint_speed: np.ndarray
+        ) -> float:
+            self.calls.append((motor_temperature_C, tau_rms_Nm, joint_speed))
             return 0.5
 
     governor = HalfSpeed()
     report, _ = run(fast_config(), seconds=0.2, governor=governor, mcap=tmp_path / "g.mcap")
-    assert report.reason == safety.END and len(governor.calls) == report.policy_periods == 10
-    temperature, command, dt = governor.calls[0]
-    assert temperature.shape == (12,) and (temperature >= 35.0).all() and dt == pytest.approx(0.02)
-    np.testing.assert_allclose(command, [0.5, 0.0, 0.0])
+    assert report.reason == safety.END and report.policy_periods == 10
+    stand = round((1.0 + 0.2) / 0.02)  # FAST's stand-up and hold, governed too
+    assert len(governor.calls) == stand + 10
+    temperature, tau, speed = governor.calls[-1]
+    assert temperature.shape == tau.shape == speed.shape == (12,) and (temperature >= 35.0).all()
+    assert 1.0 < tau.max() < 33.5 and (speed >= 0.0).all()  # walking: N m of RMS torque, from tauEst
     np.testing.assert_allclose(load_robot_log(tmp_path / "g.mcap")["command"][:, 0], 0.25)
+
+
+def test_governor_rest_lies_down_damps_and_stands_up_again() -> None:
+    """A governor that lies the robot down for 1 s after 0.2 s of walking: the controller lies it down,
+    damps, stands it up again and walks on; the rest counts towards the run's time."""
+
+    class RestOnce:
+        rest = RestConfig(lie_s=0.4)
+
+        def __init__(self) -> None:
+            self.periods = 0
+
+        @property
+        def lying(self) -> bool:
+            return 70 <= self.periods < 70 + 20 + 50  # after the stand-up (60) and 0.2 s of walking
+
+        def update(
+            self, motor_temperature_C: np.ndarray, tau_rms_Nm: np.ndarray, joint_speed: np.ndarray
+        ) -> float:
+            self.periods += 1
+            return 1.0
+
+    phases: list[str] = []
+    heights: list[float] = []
+    governor = RestOnce()
+
+    def on_phase(phase: str) -> None:
+        phases.append(phase)
+        heights.append(float(robot_of["robot"].sim.base_height[0]) if robot_of else math.nan)
+
+    robot_of: dict = {}
+    connection = connect_emulator(fast_config(), SPEC)
+    robot_of["robot"] = connection.robot
+    try:
+        report = run_policy(
+            connection,
+            POLICY,
+            fast_config(),
+            command=np.array([0.5, 0.0, 0.0]),
+            seconds=3.0,
+            governor=governor,
+            on_phase=on_phase,
+        )
+    finally:
+        connection.close()
+    assert phases == ["connect", "stand", "policy", "rest", "stand", "policy", "damping"]
+    assert report.reason == safety.END and report.rests == 1
+    lie_and_damp = 20 + 50 - 1  # the period that saw "lying" first was a policy period's check
+    assert report.rest_periods == pytest.approx(lie_and_damp + 60, abs=2)
+    assert report.policy_periods + report.rest_periods == 150
+    assert heights[4] < 0.12  # on its belly when it starts to stand up
+    assert heights[5] > 0.2  # up again when the policy takes over

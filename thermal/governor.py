@@ -26,7 +26,8 @@ Fallbacks, in order (``mode``): walking with s in [``min_scale``, 1]; standing (
 ``min_scale`` with v > 0 for ``fallback_delay_s``; lying down once standing has been unsafe as long, or at
 once when a motor comes within ``emergency_margin_C`` of T_max. From standing or lying down it walks
 again, at ``min_scale``, once the hottest motor has cooled ``resume_margin_C`` under T_lim and under its
-temperature when walking stopped: minutes later, so the modes do not chatter.
+temperature when walking stopped: minutes later, so the modes do not chatter. How a robot lies down and
+stands up again (:class:`RestConfig`) is the controller's and the evaluation's part, not the governor's.
 """
 
 from __future__ import annotations
@@ -47,6 +48,26 @@ from .params import ThermalParams
 WALK, STAND, LIE = 0, 1, 2
 """The governor's modes (``GovernorState.mode``)."""
 MODE_NAMES = ("walk", "stand", "lie")
+
+
+@dataclass(frozen=True)
+class RestConfig:
+    """How a robot lies down when the governor says so and stands up when it lets it walk again
+    (``[rest]``; :mod:`legged_thermal.eval.resting`, :mod:`legged_thermal.deploy.controller`)."""
+
+    lie_s: float = 1.5
+    """Time to move the joints from where they are to ``lying_pose`` [s]; then damping, no torque."""
+    stand_s: float = 1.5
+    """Time to move them from where they lie to the policy's default pose [s]."""
+    hold_s: float = 0.5
+    """Time the default pose is held before the policy walks again [s]."""
+    lying_pose: tuple[float, float, float] = (0.0, 1.2, -2.7)
+    """Hip, thigh and calf angle of each leg lying on the belly [rad] (the calf at its range's end)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("lie_s", "stand_s"), non_negative=("hold_s",))
+        if len(self.lying_pose) != 3:
+            raise ValueError(f"lying_pose must be (hip, thigh, calf) [rad], got {self.lying_pose!r}")
 
 
 @dataclass(frozen=True)
@@ -94,6 +115,8 @@ class GovernorConfig:
     """Longest predicted time to T_max [min]; longer is reported as infinite."""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     """The online fit of the Joule scales and the ambient."""
+    rest: RestConfig = field(default_factory=RestConfig)
+    """Lying down and standing up again."""
 
     def __post_init__(self) -> None:
         check_fields(
@@ -367,6 +390,7 @@ __all__ = [
     "WALK",
     "GovernorConfig",
     "GovernorState",
+    "RestConfig",
     "ThermalGovernor",
     "default_governor_path",
     "load_governor_config",

@@ -8,7 +8,9 @@ scales, history order and joint order, mapped to the robot's), runs ``policy.pt`
 with ``--runtime onnx``) every control period (50 Hz), and sends joint targets with ``policy.json``'s kp
 and kd at the low-level rate (500 Hz). Before the policy starts it stands the robot up from where it lies;
 it goes to damping mode on a stalled policy or state, a fall, a motor near T_max, a joint too fast, Ctrl-C
-and at the end. ``--robot a1`` needs the SDK's Python wrapper ``robot_interface`` (docs/DEPLOY.md).
+and at the end. With ``--governor`` the thermal governor scales the command so that no motor reaches the
+overheat threshold, and lies the robot down to cool when slowing is not enough (docs/DEPLOY.md).
+``--robot a1`` needs the SDK's Python wrapper ``robot_interface`` (docs/DEPLOY.md).
 The run is logged to MCAP with play.py's channels (``--mcap``). Settings: ``--config FILE.toml`` and
 ``--set safety.max_tilt_deg=45`` (legged_thermal/deploy/config.py).
 """
@@ -24,7 +26,13 @@ ROBOTS = ("a1", "sim")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    from legged_thermal.cli import ArgumentParser, finite_float, non_negative_float, positive_float
+    from legged_thermal.cli import (
+        ArgumentParser,
+        add_governor_arguments,
+        finite_float,
+        non_negative_float,
+        positive_float,
+    )
     from legged_thermal.deploy.commands import SOURCES
     from legged_thermal.deploy.inference import RUNTIMES
     from legged_thermal.eval.scenario import POLICY_HELP
@@ -51,6 +59,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a DeployConfig setting")
     p.add_argument("--mcap", type=Path, help="log file (default logs/deploy/<policy>_<robot>_<time>.mcap)")
     p.add_argument("--json", action="store_true", help="print the run's report as one JSON line, last")
+    add_governor_arguments(p)
     return p.parse_args(argv)
 
 
@@ -73,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     import numpy as np
 
+    from legged_thermal.cli import governor_config
     from legged_thermal.deploy.session import connect_a1, connect_emulator, run_policy
     from legged_thermal.eval.scenario import policy_path
     from legged_thermal.interrupts import interrupt_on_sigterm
@@ -80,6 +90,11 @@ def main(argv: list[str] | None = None) -> int:
 
     config = build_config(args)
     source = policy_path(args.policy)
+    governor = None
+    if (governor_cfg := governor_config(args)) is not None:
+        from legged_thermal.deploy.governing import robot_governor
+
+        governor = robot_governor(source, config.safety, governor_cfg)
     interrupt_on_sigterm()
     if args.robot == "a1":
         connection = connect_a1(config)
@@ -102,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             runtime=args.runtime,
             seconds=args.seconds,
             mcap=mcap,
+            governor=governor,
         )
     finally:
         connection.close()
@@ -109,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         "reason": report.reason,
         "phase": report.phase,
         "policy_periods": report.policy_periods,
+        "rest_periods": report.rest_periods,
+        "rests": report.rests,
         **report.timing(),
         "mcap": str(mcap),
     }

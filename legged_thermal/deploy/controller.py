@@ -12,8 +12,11 @@ A run goes through four phases (:data:`PHASES`):
 4. ``damping``: always last, whatever ended the run (the planned end, a fault of
    :class:`~legged_thermal.deploy.safety.SafetyMonitor`, Ctrl-C): damping commands for ``safety.damping_s``.
 
-A thermal governor can scale the command: any object with ``update(motor_temperature_C, command, dt_s)
--> scale`` (:class:`Governor`), off by default. The clock is the wall clock on the robot
+A thermal governor (:class:`Governor`, :class:`~legged_thermal.deploy.governing.RobotGovernor`; off by
+default) scales the command every control period from the motors' temperatures and the period's torques
+and joint speeds. When it lies the robot down, the ``rest`` phase moves the joints to its lying pose over
+``rest.lie_s`` and sends damping commands until the governor lets the robot walk; then ``stand`` and
+``policy`` again, the time counting towards the run's. The clock is the wall clock on the robot
 (:class:`RealTimeClock`) or the emulated robot's simulated time in lock-step (:class:`LockStepClock`).
 """
 
@@ -39,15 +42,27 @@ from legged_thermal.deploy.safety import (
     limit_targets,
 )
 from legged_thermal.errors import InputError
+from legged_thermal.thermal.governor import RestConfig
 
-PHASES = ("connect", "stand", "policy", "damping")
+PHASES = ("connect", "stand", "policy", "rest", "damping")
 
 
 class Governor(Protocol):
-    """A thermal governor: the factor on the command [0, 1] from the motors' temperatures."""
+    """A thermal governor: the factor on the command [0, 1] each control period, and when to lie down."""
 
-    def update(self, motor_temperature_C: np.ndarray, command: np.ndarray, dt_s: float) -> float:
-        """``motor_temperature_C`` (12,) in the policy's joint order [C], ``command`` (3,), ``dt_s`` [s]."""
+    rest: RestConfig
+    """How to lie down."""
+
+    @property
+    def lying(self) -> bool:
+        """The robot should lie down (now) or stay down."""
+        ...
+
+    def update(
+        self, motor_temperature_C: np.ndarray, tau_rms_Nm: np.ndarray, joint_speed: np.ndarray
+    ) -> float:
+        """The readings [C], RMS torques [N m] and mean joint speeds [rad/s] of the period, (12,) each in
+        the policy's joint order."""
         ...
 
 
@@ -92,6 +107,10 @@ class RunReport:
     """The phase it ended in."""
     policy_periods: int = 0
     """Control periods run by the policy."""
+    rest_periods: int = 0
+    """Control periods spent lying down, resting and standing up again for the governor."""
+    rests: int = 0
+    """How often the governor lay the robot down."""
     period_starts_s: list[float] = field(default_factory=list)
     """Clock time of each policy period's start [s]."""
     inference_s: list[float] = field(default_factory=list)
@@ -167,6 +186,9 @@ class Controller:
         self.command_scale = 1.0
         self.report = RunReport()
         self._next_tick = 0.0
+        self._load = np.zeros((3, 12))
+        """Sums of tau^2 and |dq| over the states of the current control period, robot order, and their
+        count (row 2)."""
 
     # ------------------------------------------------------------------------------------------ run
 
@@ -206,6 +228,9 @@ class Controller:
         state = self.link.receive()
         if state is not None:
             self.state, self.state_time = state, self.clock.now()
+            self._load[0] += np.square(state.joint_torque)
+            self._load[1] += np.abs(state.joint_vel)
+            self._load[2] += 1.0
         self.link.send(command)
         self._next_tick += self.tick_s
         now = self.clock.now()
@@ -218,6 +243,29 @@ class Controller:
         fault = self.monitor.check_state(self.state, self.clock.now() - self.state_time)
         if fault is not None:
             raise _Stop(fault)
+
+    def _govern(self) -> None:
+        """A control period's update of the governor (if any) from the period's states: the command scale."""
+        if self.governor is None:
+            return
+        load, self._load = self._load, np.zeros((3, 12))
+        count = max(load[2, 0], 1.0)  # no state this period: the stale-state fault stops the run
+        index = self.spec.robot_index
+        tau_rms, speed = np.sqrt(load[0] / count)[index], (load[1] / count)[index]
+        temperature = self.state.motor_temperature[index]
+        scale = self.governor.update(temperature, tau_rms, speed)
+        self.command_scale = float(np.clip(scale, 0.0, 1.0))
+
+    def _move(self, targets: Callable[[float], np.ndarray], seconds: float, kp: float, kd: float) -> int:
+        """Send ``targets(alpha)`` (robot order), alpha rising from 0 to 1 over ``seconds``, with ``kp`` and
+        ``kd`` at every tick, checking and governing every control period. Returns the periods taken."""
+        ticks = max(1, round(seconds / self.tick_s))
+        for tick in range(ticks):
+            if tick % self.ticks_per_period == 0:
+                self._check()
+                self._govern()
+            self._exchange(self._position_command(targets((tick + 1) / ticks), kp, kd))
+        return -(-ticks // self.ticks_per_period)
 
     def _position_command(self, targets: np.ndarray, kp: float, kd: float) -> MotorCommand:
         margin = self.config.safety.target_margin_rad
@@ -233,33 +281,56 @@ class Controller:
                 raise _Stop(NO_ROBOT)
             self._exchange(self.damping)
 
-    def _stand_up(self) -> None:
-        safety, spec = self.config.safety, self.spec
-        kp, kd = safety.stand_kp or spec.kp, safety.stand_kd or spec.kd
-        start = self.state.joint_pos.copy()
-        ramp = round(safety.stand_s / self.tick_s)
-        total = ramp + round(safety.hold_s / self.tick_s)
-        for tick in range(total):
-            if tick % self.ticks_per_period == 0:
-                self._check()
-            alpha = min(1.0, (tick + 1) / ramp)
-            self._exchange(self._position_command((1.0 - alpha) * start + alpha * self.default_pos, kp, kd))
+    def _stand_up(self) -> int:
+        """Joints from where they are to the default pose, held; returns the control periods taken."""
+        safety = self.config.safety
+        start, default = self.state.joint_pos.copy(), self.default_pos
+        kp, kd = self._stand_gains()
+        periods = self._move(lambda alpha: start + alpha * (default - start), safety.stand_s, kp, kd)
+        if safety.hold_s > 0.0:
+            periods += self._move(lambda alpha: default, safety.hold_s, kp, kd)
+        return periods
+
+    def _stand_gains(self) -> tuple[float, float]:
+        safety = self.config.safety
+        return safety.stand_kp or self.spec.kp, safety.stand_kd or self.spec.kd
+
+    def _rest(self) -> None:
+        """The governor's rest: lie down, damp until it lets the robot walk, stand up again."""
+        governor, report = self.governor, self.report
+        self._phase("rest")
+        report.rests += 1
+        start, lying = self.state.joint_pos.copy(), np.tile(governor.rest.lying_pose, 4)
+        periods = self._move(
+            lambda alpha: start + alpha * (lying - start), governor.rest.lie_s, *self._stand_gains()
+        )
+        while governor.lying:
+            self._check()
+            for _ in range(self.ticks_per_period):
+                self._exchange(self.damping)
+            self._govern()
+            periods += 1
+        self._phase("stand")
+        periods += self._stand_up()
+        report.rest_periods += periods
+        self._phase("policy")
 
     def _walk(self, seconds: float | None) -> None:
         spec, report = self.spec, self.report
         periods = None if seconds is None else round(seconds / spec.control_period_s)
         self.observations.reset()
         action = np.zeros(12)
-        while periods is None or report.policy_periods < periods:
+        while periods is None or report.policy_periods + report.rest_periods < periods:
+            self._check()
+            self._govern()
+            if self.governor is not None and self.governor.lying:
+                self._rest()
+                self.observations.reset()
+                action = np.zeros(12)
+                continue
             start = self.clock.now()
             report.period_starts_s.append(start)
-            self._check()
-            command = np.asarray(self.commands.read(), dtype=float)
-            temperature = self.state.motor_temperature[spec.robot_index]
-            if self.governor is not None:
-                scale = self.governor.update(temperature, command, spec.control_period_s)
-                self.command_scale = float(np.clip(scale, 0.0, 1.0))
-                command = command * self.command_scale
+            command = np.asarray(self.commands.read(), dtype=float) * self.command_scale
             obs = self.observations.update(self.state, command, action)
             action = np.clip(self.policy(obs), -spec.action_clip, spec.action_clip)
             inference = self.clock.now() - start

@@ -183,7 +183,7 @@ def track(
             progress.update(done * env.dt, env, was_walking)
         return scenario.stop_when_all_stopped and step % 50 == 0 and bool(tally.stopped.all())
 
-    rollout(env, policy, tally.num_steps, on_step)
+    rollout(env, tally.policy(policy), tally.num_steps, on_step)
     if progress is not None:
         progress.finish(done * env.dt, env, ~tally.stopped)
     return tally, trace[:done], walking[:done]
@@ -225,7 +225,7 @@ def run_command(
     stats.update(nonfinite_resets=int(tally.blown_up.sum()))
     stats.update(tracking(trace, walking, command.velocity, start_step=tally.warmup_steps))
     if tally.governed is not None:
-        stats["governor"] = tally.governed.summary(~tally.stopped, tally.lay_down, command.velocity[0])
+        stats["governor"] = tally.governed.summary(~tally.stopped, command.velocity[0])
     wall = round(time.perf_counter() - start, 1)
     return {**row, "num_envs": env.num_envs, **stats, "error": None, "wall_s": wall}
 

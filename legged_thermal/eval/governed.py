@@ -5,20 +5,23 @@ A :class:`GovernedCommand` belongs to a :class:`~legged_thermal.eval.scenario.Ta
 :class:`~legged_thermal.thermal.governor.ThermalGovernor` the robots' readings
 (:meth:`~legged_thermal.envs.a1_thermal.A1ThermalEnv.measured_temperature`: lagged, in whole degrees), RMS
 torques and joint speeds, and commands each robot the scenario's command times its scale from the next
-step on. A robot the governor lies down stops there, counted as ``lay_down``: the simulator has no lying
-down (on the robot, the controller's damping mode), and a robot that lies down has not finished the
-scenario. The rest is statistics: the governed command, the time in each mode, the estimates after 5
+step on. A robot the governor lies down goes on: :class:`~legged_thermal.eval.resting.RestPostures` lays
+it on its belly, lets its motors cool and stands it up again when the governor lets it walk (as the
+controller on the robot does), and the policy's actions wait meanwhile (:meth:`GovernedCommand.policy`).
+The rest is statistics: the governed command, the time in each mode and the rests, the estimates after 5
 minutes and at the end, and their trace over the run (the bins of the tally's timeline).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import torch
 
 from legged_thermal.config import to_dict
+from legged_thermal.eval.resting import RestPostures
 from legged_thermal.thermal.governor import LIE, MODE_NAMES, STAND, GovernorConfig, ThermalGovernor
 
 ESTIMATE_CHECK_MIN = 5.0
@@ -60,6 +63,7 @@ class GovernedCommand:
             device=dev,
         )
         self.governor.reset(env.all_envs, env.measured_temperature())
+        self.postures = RestPostures(env, config.rest)
         self.bin_steps = bin_steps
         self.check_step = round(ESTIMATE_CHECK_MIN * 60.0 / env.dt) - 1
         f64 = {"device": dev, "dtype": torch.float64}
@@ -71,19 +75,23 @@ class GovernedCommand:
         self.bin_minutes = torch.full((bins,), math.nan, **f64)
         self.checked: dict[str, Any] | None = None
 
-    def step(self, step: int, walking: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
-        """After control step ``step``: the governor's update and the next step's commands; the statistics
-        of the ``walking`` (N,) bool robots. Robots the env restarted (``dones``) start a new fit.
+    def policy(
+        self, policy: Callable[[torch.Tensor], torch.Tensor]
+    ) -> Callable[[torch.Tensor], torch.Tensor]:
+        """``policy`` with the joints of the robots that lie down, rest or stand up held by the postures."""
+        return lambda obs: self.postures.actions(policy(obs))
 
-        Returns:
-            The robots the governor lies down (N,) bool.
-        """
+    def step(self, step: int, walking: torch.Tensor, dones: torch.Tensor) -> None:
+        """After control step ``step``: the governor's update, the postures and the next step's commands;
+        the statistics of the ``walking`` (N,) bool robots. Robots the env restarted (``dones``) start a
+        new fit."""
         env, governor = self.env, self.governor
         if bool(dones.any()):
             governor.reset(dones, env.measured_temperature())
         scale = governor.update(env.measured_temperature(), env.sim.torque_rms, env.sim.joint_vel)
         env.set_commands(self.command * scale.unsqueeze(1).to(self.command))
         state = governor.state
+        self.postures.update((state.mode == LIE) & walking, dones)
         counted = walking.double()
         self.scale_sum += counted * scale
         self.samples += counted
@@ -98,7 +106,6 @@ class GovernedCommand:
             self.bin_minutes[b] = torch.where(finite, minutes, math.nan).nanmean()
         if step == self.check_step:
             self.checked = self.estimates(walking)
-        return (state.mode == LIE) & walking
 
     def snapshot(self) -> dict[str, torch.Tensor]:
         """The governor's state for the telemetry: per env (N, ...) tensors, keyed as the governor channel."""
@@ -131,13 +138,18 @@ class GovernedCommand:
             "ambient_C": round(float(state.ambient_C[robots].mean()), 3),
         }
 
-    def summary(self, walking: torch.Tensor, lay_down: torch.Tensor, scenario_vx: float) -> dict[str, Any]:
-        """The governor's part of the result, ``walking`` the robots still walking at the end and
-        ``lay_down`` those it lay down (N,) bool; statistics without samples are null.
+    def lay_down(self) -> torch.Tensor:
+        """The robots the governor lay down at least once (N,) bool."""
+        return self.postures.rests > 0
+
+    def summary(self, walking: torch.Tensor, scenario_vx: float) -> dict[str, Any]:
+        """The governor's part of the result, ``walking`` the robots not stopped at the end (N,) bool;
+        statistics without samples are null.
 
         Keys: ``config``; ``scale_mean`` (mean factor on the command over the robot-steps walked) and
-        ``vx_command_mean`` [m/s]; ``command_given_up`` (1 - scale_mean); ``lay_down`` (robots);
-        ``mode_minutes_mean`` (per mode, mean over robots [min]); ``estimate_5min`` and ``estimate_end``
+        ``vx_command_mean`` [m/s]; ``command_given_up`` (1 - scale_mean); ``lay_down`` (robots that lay
+        down at least once) and ``rests_mean`` (lie-downs per robot); ``mode_minutes_mean`` (per mode,
+        mean over robots [min]); ``estimate_5min`` and ``estimate_end``
         (:meth:`estimates` of the robots walking then); ``trace`` of ``vx_command`` (the governed command,
         mean over walking robots [m/s]), ``joule_scale_pooled`` and ``minutes_to_t_max`` (mean over the
         walking robots with a finite one) at each bin's end.
@@ -156,7 +168,8 @@ class GovernedCommand:
             "scale_mean": None if scale is None else round(scale, 4),
             "vx_command_mean": None if scale is None else round(scale * scenario_vx, 4),
             "command_given_up": None if scale is None else round(1.0 - scale, 4),
-            "lay_down": int(lay_down.sum()),
+            "lay_down": int(self.lay_down().sum()),
+            "rests_mean": round(float(self.postures.rests.double().mean()), 3),
             "mode_minutes_mean": {name: round(m, 3) for name, m in zip(MODE_NAMES, minutes, strict=True)},
             "stood_robots": int((self.mode_steps[:, STAND] > 0).sum()),
             "estimate_5min": self.checked,
@@ -171,7 +184,8 @@ class GovernedCommand:
 
 def summary_text(governor: dict[str, Any]) -> str:
     """A result's ``governor`` section in a few words: the mean factor on the command, the robots laid
-    down and the pooled Joule estimate after 5 minutes and at the end (``n/a``: none walked then)."""
+    down (and the lie-downs per robot) and the pooled Joule estimate after 5 minutes and at the end
+    (``n/a``: none walked then)."""
 
     def estimate(key: str) -> str:
         value = governor[key]
@@ -180,7 +194,7 @@ def summary_text(governor: dict[str, Any]) -> str:
     scale = governor["scale_mean"]
     return (
         f"governor: command x {'n/a' if scale is None else f'{scale:.3f}'}, "
-        f"lay down {governor['lay_down']}, "
+        f"lay down {governor['lay_down']} ({governor['rests_mean']:.1f} rests per robot), "
         f"Joule scale estimate {estimate('estimate_5min')} at 5 min, {estimate('estimate_end')} at the end"
     )
 

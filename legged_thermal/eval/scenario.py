@@ -7,8 +7,8 @@ The shared layer of play, the endurance evaluation and the calibration:
   env of its task set up for a scenario (:func:`make_env`);
 - :func:`rollout`: the control loop, with a callback after each step;
 - :func:`run`: a rollout with overheat protection as on the robot (the first motor to reach the protection
-  temperature stops that robot, a fall stops it too) and the statistics over the time each robot walked
-  (:func:`summarise`);
+  temperature stops that robot, a fall stops it too) and the statistics over the time each robot was in
+  the run, rests included (:func:`summarise`);
 - :func:`open_telemetry`: MCAP telemetry of a rollout.
 
 Light to import: torch and the simulator load inside the functions.
@@ -303,8 +303,6 @@ class Tally:
         self.vx_window = zeros(WINDOW_STEPS)
         """Forward velocity of the last WINDOW_STEPS steps, a ring buffer [m/s]."""
         self.timeline = Timeline(self.num_steps, env.dt, dev)
-        self.lay_down = torch.zeros(n, dtype=torch.bool, device=dev)
-        """Robots the governor lay down, stopped there (:mod:`.governed`)."""
         self.governed = None
         if scenario.governor is not None:
             from legged_thermal.eval.governed import GovernedCommand
@@ -318,10 +316,19 @@ class Tally:
                 num_steps=self.num_steps,
             )
 
+    def policy(self, policy: Callable) -> Callable:
+        """The policy to roll out: ``policy``, with a governor's rests
+        (:meth:`~legged_thermal.eval.governed.GovernedCommand.policy`)."""
+        return policy if self.governed is None else self.governed.policy(policy)
+
+    def lay_down(self) -> int:
+        """Robots the governor lay down at least once (0 without one)."""
+        return 0 if self.governed is None else int(self.governed.lay_down().sum())
+
     def update(self, step: int, dones: Any, time_outs: Any, nonfinite: Any = None) -> Any:
-        """Stop the robots that fell, tripped protection, blew up (``nonfinite``, the env's mask of
-        robots restarted for a non-finite state; None: none) or that the governor lay down at control step
-        ``step``; add the walkers. With a governor, set the next step's commands.
+        """Stop the robots that fell, tripped protection or blew up (``nonfinite``, the env's mask of
+        robots restarted for a non-finite state; None: none) at control step ``step``; add the robots
+        still in the run (walking, standing or resting). With a governor, set the next step's commands.
 
         Returns:
             The robots that were walking before this step (num_envs,) [bool].
@@ -334,14 +341,12 @@ class Tally:
         blown_up = walking & nonfinite if nonfinite is not None else torch.zeros_like(walking)
         newly_fell = walking & dones & ~time_outs
         over = walking & ~newly_fell & ~blown_up & (temperature >= self.t_protect).any(dim=1)
-        lying = torch.zeros_like(walking)
         if self.governed is not None:
-            lying = self.governed.step(step, walking & ~newly_fell & ~blown_up & ~over, dones) & ~over
+            self.governed.step(step, walking & ~newly_fell & ~blown_up & ~over, dones)
         self.fell |= newly_fell
         self.tripped |= over
         self.blown_up |= blown_up
-        self.lay_down |= lying
-        now_stopped = newly_fell | over | blown_up | lying
+        now_stopped = newly_fell | over | blown_up
         self.stop_step = torch.where(now_stopped, torch.full_like(self.stop_step, step + 1), self.stop_step)
         self.stopped |= now_stopped
         active = walking & ~newly_fell & ~blown_up
@@ -350,7 +355,7 @@ class Tally:
         )
         self.vx_window[:, step % WINDOW_STEPS] = env.sim.base_lin_vel_b[:, 0]
         if step >= max(self.warmup_steps, WINDOW_STEPS):
-            self._accumulate(step, active & ~over & ~lying)
+            self._accumulate(step, active & ~over)
         self.timeline.record(step, ~self.stopped, temperature)
         return walking
 
@@ -409,7 +414,7 @@ def run(
             progress.update(sim_s, env, walking)
         return scenario.stop_when_all_stopped and step % 50 == 0 and bool(tally.stopped.all())
 
-    rollout(env, policy, tally.num_steps, on_step)
+    rollout(env, tally.policy(policy), tally.num_steps, on_step)
     if progress is not None:
         progress.finish(simulated_s, env, ~tally.stopped)
     return summarise(tally)
@@ -437,7 +442,7 @@ def summarise(tally: Tally) -> dict[str, Any]:
     ``nonfinite_resets`` (robots stopped because their simulation became non-finite and the env restarted
     them; 0 in a healthy run), and from the :class:`~legged_thermal.eval.timeline.Timeline`
     ``vx_first_5min``, ``vx_last_5min`` and the ``trace`` of speed and hottest motor over time;
-    ``lay_down`` (robots the governor lay down) and ``governor`` (its statistics,
+    ``lay_down`` (robots the governor lay down at least once) and ``governor`` (its statistics,
     :meth:`~legged_thermal.eval.governed.GovernedCommand.summary`; null without one).
     """
     import torch
@@ -482,8 +487,6 @@ def summarise(tally: Tally) -> dict[str, Any]:
         "samples": int(samples),
         "nonfinite_resets": int(tally.blown_up.sum()),
         **tally.timeline.summary(),
-        "lay_down": int(tally.lay_down.sum()),
-        "governor": None
-        if tally.governed is None
-        else tally.governed.summary(~tally.stopped, tally.lay_down, scenario.vx),
+        "lay_down": tally.lay_down(),
+        "governor": None if tally.governed is None else tally.governed.summary(~tally.stopped, scenario.vx),
     }
