@@ -20,7 +20,7 @@ def rested() -> dict:
     postures = RestPostures(env, config)
     steps = {"walk": round(2.0 / env.dt), "lie": round(5.0 / env.dt), "again": round(4.0 / env.dt)}
     trace: dict[str, list] = {
-        k: [] for k in ("phase", "height", "tau", "trunk", "done", "same", "terminated")
+        k: [] for k in ("phase", "height", "tau", "trunk", "thighs", "done", "same", "terminated")
     }
     lie = torch.tensor([False, False])
     with torch.inference_mode():
@@ -36,6 +36,7 @@ def rested() -> dict:
             trace["height"].append(float(env.sim.base_height[0]))
             trace["tau"].append(float(env.sim.torque_rms[0].square().mean().sqrt()))
             trace["trunk"].append(bool(env.sim.trunk_contact[0]))
+            trace["thighs"].append(bool(env.sim.thigh_contact[0].any()))
             trace["done"].append(bool(dones.any()))
             trace["terminated"].append(bool(env._terminated()[0]))
     return {"trace": trace, "steps": steps, "postures": postures, "env": env, "config": config}
@@ -62,6 +63,10 @@ def test_a_rest_lies_down_cools_and_stands_up_again(rested) -> None:
     assert walking_tau > 3.0
     assert not any(trace["done"]) and trace["same"] == [True] * len(phase)
     assert min(trace["height"][up + stand + 50 :]) > 0.15
+    # With the stand-up gains it stands up tall and clear of the ground before the policy takes over.
+    handover = up + stand - 1
+    assert trace["height"][handover] > 0.25
+    assert not trace["trunk"][handover] and not trace["thighs"][handover]
     assert int(postures.rests[0]) == 1 and int(postures.rests[1]) == 0
     # Resting, a low trunk on the ground is no fall; the same pose while walking is one.
     assert not any(trace["terminated"][resting])

@@ -5,9 +5,11 @@ policy: their targets move from where the joints are to the lying pose over ``re
 joints (damping: the PD law's torque is -kd qd, the robot rests on its belly and its motors cool). When the
 governor lets it walk again, the targets move to the default pose over ``rest.stand_s`` and are held for
 ``rest.hold_s``; then the policy has the joints again. The targets reach the env as actions,
-``(target - default) / action_scale``, so the env's PD law and torque limit apply as to the policy's.
-Meanwhile the env's ``resting`` mask is set, so that the trunk on the ground does not end the episode; a
-tilt still does (a fall).
+``(target - default) / action_scale``, so the env's PD law and torque limit apply as to the policy's, with
+the controller's stand-up gains while the joints move (``SafetyConfig.stand_kp``, ``stand_kd``: at the
+policy's kp 20 the robot with 3 kg stands up short of the pose, its thighs on the ground) and the nominal
+gains otherwise (an evaluation's env draws no PD gain factors). Meanwhile the env's ``resting`` mask is set,
+so that the trunk on the ground does not end the episode; a tilt still does (a fall).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from typing import Any
 
 import torch
 
+from legged_thermal.deploy.safety import SafetyConfig
 from legged_thermal.thermal.governor import RestConfig
 
 POLICY, LIE_DOWN, REST, STAND_UP = 0, 1, 2, 3
@@ -28,9 +31,10 @@ class RestPostures:
     Args:
         env: The :class:`~legged_thermal.envs.a1_thermal.A1ThermalEnv`.
         config: How to lie down and stand up.
+        safety: Where the stand-up gains come from (the controller's).
     """
 
-    def __init__(self, env: Any, config: RestConfig) -> None:
+    def __init__(self, env: Any, config: RestConfig, safety: SafetyConfig | None = None) -> None:
         self.env, n, dev = env, env.num_envs, env.device
         self.phase = torch.full((n,), POLICY, dtype=torch.long, device=dev)
         self.steps = torch.zeros(n, dtype=torch.long, device=dev)
@@ -44,6 +48,12 @@ class RestPostures:
         self.hold_steps = round(config.hold_s / env.dt)
         self.rests = torch.zeros(n, dtype=torch.long, device=dev)
         """How often each robot lay down."""
+        sim, safety = env.cfg.sim, safety or SafetyConfig()
+        self.gain_scales = (
+            (safety.stand_kp / sim.kp if safety.stand_kp else 1.0),
+            (safety.stand_kd / sim.kd if safety.stand_kd else 1.0),
+        )
+        """Factors on the env's kp and kd while the joints move to a pose [-]."""
 
     def update(self, lie: torch.Tensor, restarted: torch.Tensor) -> None:
         """After a control step: ``lie`` (N,) bool, the robots the governor wants lying; ``restarted`` those
@@ -63,6 +73,11 @@ class RestPostures:
         self.start = torch.where(moved.unsqueeze(1), q, self.start)
         self.steps = torch.where(new != phase, 0, self.steps)
         self.rests += (down & (phase == POLICY) & ~restarted).long()
+        moving = (new == LIE_DOWN) | (new == STAND_UP)
+        if bool((moving != ((phase == LIE_DOWN) | (phase == STAND_UP))).any()):
+            joints = q.shape[1]
+            scales = [torch.where(moving, f, 1.0).unsqueeze(1).expand(-1, joints) for f in self.gain_scales]
+            self.env.sim.set_pd_gain_scale(self.env.all_envs, *scales)
         self.phase = new
         self.env.resting.copy_(new != POLICY)
 
