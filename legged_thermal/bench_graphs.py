@@ -20,16 +20,24 @@ CPU_NOTE = "skipped: CUDA graphs need a GPU (on the CPU the graph code runs eage
 GRAPH_SETTINGS = ("env.graph_step=true", "train.ppo.graph_update=true")
 """The task overrides of the graph setting."""
 CHECK_TOLERANCES = {
-    "eager_steps_max_abs_diff": 1e-3,
-    "captured_step_max_abs_diff": 1e-3,
-    "replayed_steps_max_abs_diff": 5e-2,
+    "rollout_over_spread": 4.0,
     "update_weights_max_abs_diff": 1e-4,
     "update_losses_max_abs_diff": 1e-3,
 }
-"""Largest absolute differences the check allows, over every storage field, weight and loss. The eager
-steps' bound is the two envs' run-to-run spread on one GPU (contact forces summed by atomics); the
-captured step may differ by that much, float32 rounding of values up to about 30 aside; the replays by
-what a spread of that size grows to over a 24-step rollout; the update runs on the same inputs."""
+"""Largest values the check allows. The rollout is judged against the GPU's own run-to-run spread, the
+difference between two eager rollouts from the same state (contact forces are summed by atomics, so the
+last bits differ and a contact that happens a rounding apart sends that env its own way): at every step, the
+:data:`SPREAD_QUANTILE` over the envs of each env's largest difference (over every time-local storage
+field) must stay within this factor of the spread's, :data:`SPREAD_FLOOR` added. A capture that froze a
+random draw, read a stale tensor or skipped a reset moves most envs at once and is far above it. The update
+runs on the same inputs, so its bounds are float32 rounding."""
+SPREAD_QUANTILE = 0.9
+"""The quantile over envs that the rollout is judged by: the largest difference is one chaotic env's."""
+SPREAD_FLOOR = 1e-4
+"""Added to the spread: two runs that agree to the last bit (the CPU) have no spread to scale."""
+TIME_GLOBAL = ("returns", "advantages")
+"""Storage fields that depend on the whole rollout (the returns, advantages normalised over the batch):
+left out of the per-step comparison; the update compares what they lead to."""
 
 
 def guarded(measure: Callable[[], dict[str, Any]]) -> dict[str, Any]:
@@ -79,7 +87,7 @@ def _rollout(runner: Any) -> Any:
     logger; the last observations."""
     env, alg = runner.env, runner.alg
     obs = env.get_observations()
-    for _ in range(runner.cfg["num_steps_per_env"]):
+    for _ in range(runner.cfg["num_stepsper_env_differences"]):
         actions = alg.act(obs)
         obs, rewards, dones, extras = env.step(actions)
         alg.process_env_step(obs, rewards, dones, extras)
@@ -94,52 +102,67 @@ def _storage_tensors(storage: Any) -> dict[str, Any]:
     return tensors | {f"param/{i}": p for i, p in enumerate(storage.distribution_params)}
 
 
+def per_env_differences(reference: dict[str, Any], other: dict[str, Any]) -> Any:
+    """(T, N): each step's and env's largest absolute difference over the time-local storage fields."""
+    import torch
+
+    steps, envs = reference["actions"].shape[:2]
+    return torch.stack(
+        [
+            (reference[k].float() - other[k].float()).abs().reshape(steps, envs, -1).amax(-1)
+            for k in reference
+            if k not in TIME_GLOBAL
+        ]
+    ).amax(0)
+
+
 def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> dict[str, Any]:
-    """One rollout and one update, eager and with graphs, from the same state: two envs of ``--check-envs``
-    built alike, runners seeded alike, the same random draws.
+    """One rollout and one update, eagerly twice and with graphs, from the same state: three envs of
+    ``--check-envs`` built alike, runners seeded alike, the same random draws.
 
     The rollout's first :data:`~legged_thermal.learning.graph_rollout.WARMUP_STEPS` steps run eagerly in
-    both (their difference is the GPU's own run-to-run spread), the next is the captured step, the rest
-    are replays. The update runs on the eager rollout copied into the graph runner's storage.
+    all three, the next is the graph runner's captured step, the rest are replays; the two eager rollouts'
+    difference is the spread that the graph rollout's is judged by (:data:`CHECK_TOLERANCES`). The update
+    runs on the eager rollout copied into the graph runner's storage.
 
     Args:
         args: The bench's arguments (``check_envs``, ``device``, ``seed``).
         task_config: The bench's config builder (overrides -> TaskConfig).
 
     Returns:
-        The largest absolute differences: per step of the rollout (over every storage field), of the
-        eager steps, the captured step, the replays, and of the weights and losses after the update;
-        with :data:`CHECK_TOLERANCES`, the keys that exceed them (``failed``) and ``passed``.
+        Per step of the rollout, the :data:`SPREAD_QUANTILE` over envs of the eager-vs-eager
+        (``spread_per_step``) and eager-vs-graph (``graph_per_step``) differences and the graph's largest
+        (``graph_max_per_step``); ``rollout_over_spread``, the largest ratio of the graph's to the spread
+        plus :data:`SPREAD_FLOOR`; the largest differences of the weights and losses after the update; with
+        :data:`CHECK_TOLERANCES`, the keys that exceed them (``failed``) and ``passed``.
     """
     import torch
 
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
-    from legged_thermal.learning.graph_rollout import WARMUP_STEPS
     from legged_thermal.learning.runner import make_runner
 
     quiet = [f"env.num_envs={args.check_envs}", 'train.runner.console="quiet"']
     runners = []
-    for overrides in ([], list(GRAPH_SETTINGS)):
+    for overrides in ([], [], list(GRAPH_SETTINGS)):
         cfg = task_config([*quiet, *overrides])
         env = A1ThermalEnv(cfg, device=args.device)
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models
             runners.append(make_runner(env, cfg.train, None))  # seeds torch with the task's seed
-    eager, graph = runners
+    eager, again, graph = runners
     for runner in runners:
         torch.manual_seed(args.seed)
         runner.alg.train_mode()
         with torch.inference_mode():
             runner.alg.compute_returns(_rollout(runner))
     reference, captured = _storage_tensors(eager.alg.storage), _storage_tensors(graph.alg.storage)
-    per_step = [
-        max(float((reference[k][t].float() - captured[k][t].float()).abs().max()) for k in reference)
-        for t in range(eager.alg.storage.num_transitions_per_env)
-    ]
+    spread = per_env_differences(reference, _storage_tensors(again.alg.storage))
+    apart = per_env_differences(reference, captured)
+    spread_q, apart_q = (torch.quantile(d, SPREAD_QUANTILE, dim=1) for d in (spread, apart))
     with torch.inference_mode():  # the rollout's tensors are inference tensors
         for name, tensor in captured.items():
             tensor.copy_(reference[name])
     losses = []
-    for runner in runners:
+    for runner in (eager, graph):
         torch.manual_seed(args.seed + 1)  # the same mini-batch order
         losses.append(runner.alg.update())
     weights = [
@@ -151,10 +174,10 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
     ]
     result = {
         "envs": args.check_envs,
-        "rollout_max_abs_diff_per_step": [float(f"{d:.3g}") for d in per_step],
-        "eager_steps_max_abs_diff": max(per_step[:WARMUP_STEPS]),
-        "captured_step_max_abs_diff": per_step[WARMUP_STEPS],
-        "replayed_steps_max_abs_diff": max(per_step[WARMUP_STEPS + 1 :], default=0.0),
+        "spread_per_step": [float(f"{d:.3g}") for d in spread_q.tolist()],
+        "graph_per_step": [float(f"{d:.3g}") for d in apart_q.tolist()],
+        "graph_max_per_step": [float(f"{d:.3g}") for d in apart.amax(1).tolist()],
+        "rollout_over_spread": float((apart_q / (spread_q + SPREAD_FLOOR)).max()),
         "update_weights_max_abs_diff": max(weights),
         "update_losses_max_abs_diff": max(abs(losses[0][k] - losses[1][k]) for k in losses[0]),
     }

@@ -1,6 +1,7 @@
 """The CUDA graphs on a GPU (skipped without one): a real capture and replay of the rollout and of the
-PPO + HIO update against the eager code from the same state, within the bench's ``CHECK_TOLERANCES``; the
-same after reset-mode draws and interval terms fire amid the replays; and training with both graphs on.
+PPO + HIO update against the eager code from the same state, within the bench's ``CHECK_TOLERANCES`` (the
+rollout against the spread of two eager rollouts); the same after reset-mode draws and interval terms fire
+amid the replays; and training with both graphs on.
 
 Run on a card with ``python -m pytest tests/test_gpu.py -v -s`` (``-s`` prints each check's differences).
 """

@@ -1,0 +1,27 @@
+"""The graph check's per-step comparison on hand-made storage (the check itself runs on a card:
+``tests/test_gpu.py``)."""
+
+from __future__ import annotations
+
+import torch
+
+from legged_thermal.bench_graphs import per_env_differences
+
+
+def test_per_env_takes_each_envs_largest_time_local_difference() -> None:
+    steps, envs = 3, 2
+    reference = {
+        "obs/policy": torch.zeros(steps, envs, 5),
+        "actions": torch.zeros(steps, envs, 12),
+        "dones": torch.zeros(steps, envs, 1, dtype=torch.uint8),
+        "returns": torch.zeros(steps, envs, 1),
+        "advantages": torch.zeros(steps, envs, 1),
+    }
+    other = {k: v.clone() for k, v in reference.items()}
+    other["obs/policy"][1, 0, 3] = -0.5
+    other["actions"][1, 0, 7] = 0.25
+    other["dones"][2, 1] = 1
+    other["returns"] += 9.0  # depends on the whole rollout: left out
+    other["advantages"] -= 9.0
+    expected = torch.tensor([[0.0, 0.0], [0.5, 0.0], [0.0, 1.0]])
+    assert torch.equal(per_env_differences(reference, other), expected)
