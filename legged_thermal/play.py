@@ -57,12 +57,6 @@ def main(args: argparse.Namespace) -> int:
     device = "cpu" if args.backend == "mujoco" else (args.device or default_device())
     backend = args.backend or default_backend(device)
     num_envs = args.num_envs
-    if device == "cpu" and num_envs == 1:
-        import torch
-
-        # One robot's tensors are too small for torch to share out: a second thread only adds
-        # synchronisation, the more so on a busy machine (the results are the same).
-        torch.set_num_threads(1)
     scenario = Scenario(
         minutes=args.seconds / 60.0,
         payload=args.payload,

@@ -176,8 +176,18 @@ def thermal_scale_overrides(scenario: Scenario) -> list[str]:
 
 
 def make_env(task: str, scenario: Scenario, device: str, *, extra: list[str] = ()) -> Any:  # type: ignore[assignment]
-    """The env of ``task`` set up for ``scenario`` (``extra``: further config overrides), payload on."""
+    """The env of ``task`` set up for ``scenario`` (``extra``: further config overrides), payload on.
+
+    On the CPU this sets torch to one thread unless ``OMP_NUM_THREADS`` says otherwise: the simulators step
+    on one, an evaluation's few robots give a second nothing to share, and where the cores are busy (runs
+    side by side) intra-op threads wait on each other, a hundredfold slower (``docs/BENCHMARKS.md``, CPU).
+    """
+    import os
+
     import torch
+
+    if torch.device(device).type == "cpu" and "OMP_NUM_THREADS" not in os.environ:
+        torch.set_num_threads(1)
 
     from legged_thermal.config import build
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
