@@ -204,6 +204,7 @@ CASES = [
         "legged_thermal.eval.sim2sim",
         ("--minutes 0", "zero duration", "'0'"),
         ("--policy no_such_policy", "unknown policy name", "no_such_policy"),
+        ("--condition joule_scale=0", "zero Joule scale", "joule_scale"),
     ),
     *_cases(
         "legged_thermal.deploy",

@@ -132,8 +132,10 @@ def test_newton_refuses_another_model() -> None:
 
 
 def test_cli_reports_the_endurance_keys_and_the_model(capsys: pytest.CaptureFixture[str]) -> None:
-    assert sim2sim_main(["--policy", "a1_thermal", "--minutes", "0.05", "--num-envs", "1", "--json"]) == 0
+    args = ["--policy", "a1_thermal", "--minutes", "0.05", "--num-envs", "1", "--json"]
+    assert sim2sim_main([*args, "--condition", "joule_scale=1.5,ambient=30"]) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["scenario"]["joule_scale"] == 1.5 and result["scenario"]["ambient_C"] == 30.0
     for key in ("minutes_to_protection", "falls", "hottest_motor", "max_temperature_C", "vx_error_mean"):
         assert key in result, key
     assert result["backend"] == "mujoco" and result["scenario"]["robot"] == ROBOT
@@ -146,6 +148,7 @@ def test_cli_reports_the_endurance_keys_and_the_model(capsys: pytest.CaptureFixt
         (["--policy", "no_such_policy"], "--policy 'no_such_policy'"),
         (["--minutes", "0"], "--minutes: expected a number > 0, got '0'"),
         (["--num-envs", "-1"], "--num-envs: expected an integer >= 1, got '-1'"),
+        (["--condition", "joule_scale=0"], "--condition: joule_scale: expected a number > 0, got '0'"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(

@@ -17,6 +17,7 @@ The robot is driven by ``policy.json`` alone, as a user with only the export wou
   ``FR_hip``), contacts to feet, trunk and thighs by body.
 
     python -m legged_thermal.eval.sim2sim --policy a1_thermal --minutes 30 --json
+    python -m legged_thermal.eval.sim2sim --policy a1_thermal --condition joule_scale=1.5 --governor --json
 
 The last line of ``--json`` output is one JSON object: the endurance result
 (:func:`legged_thermal.eval.endurance.evaluate`) and ``model``, the robot model it ran on.
@@ -57,12 +58,20 @@ def controller_overrides(spec: dict[str, Any]) -> list[str]:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from legged_thermal.cli import ArgumentParser, add_governor_arguments, positive_float, positive_int
+    from legged_thermal.eval.thermal_mismatch import parse_condition
     from legged_thermal.progress import add_quiet_argument
 
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", help=POLICY_HELP)
     p.add_argument("--minutes", type=positive_float, default=30.0, help="simulated minutes (default 30)")
     p.add_argument("--num-envs", type=positive_int, default=16, help="robots (default 16)")
+    p.add_argument(
+        "--condition",
+        type=parse_condition,
+        default={},
+        help="motors unlike the model, as thermal_mismatch's --condition (e.g. joule_scale=1.5 or "
+        "ambient=35; default nominal)",
+    )
     add_governor_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as one JSON line, last")
     add_quiet_argument(p)
@@ -83,7 +92,12 @@ def main(argv: list[str] | None = None) -> int:
     source, spec = read_policy_spec(policy_path(args.policy))
     interrupt_on_sigterm()
     scenario = Scenario(
-        minutes=args.minutes, num_envs=args.num_envs, backend="mujoco", robot=ROBOT, governor=governor
+        minutes=args.minutes,
+        num_envs=args.num_envs,
+        backend="mujoco",
+        robot=ROBOT,
+        governor=governor,
+        **args.condition,
     )
     progress = False if args.quiet else None
     result = evaluate(source, scenario, "cpu", extra=controller_overrides(spec), progress=progress)
