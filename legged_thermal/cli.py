@@ -106,7 +106,11 @@ def one_line(error: BaseException) -> str:
 
 def run_main(main: Callable[[], Any]) -> int:
     """Run an entry point's ``main()`` and return its exit status: its own (an int), else 0; for bad input
-    (:data:`BAD_INPUT_ERRORS`) print one line on stderr and return 2."""
+    (:data:`BAD_INPUT_ERRORS`) print one line on stderr and return 2. The checkout's commit is asked first,
+    so that a run's provenance names the code that ran, not a commit made while it ran."""
+    from legged_thermal.provenance import git_commit
+
+    git_commit()
     try:
         code = main()
     except BAD_INPUT_ERRORS as error:

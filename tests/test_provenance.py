@@ -32,6 +32,16 @@ def test_git_is_asked_once_per_process(monkeypatch) -> None:
     assert [git_commit(), git_commit()] == [first, first] and len(calls) == asked
 
 
+def test_an_entry_point_asks_for_the_commit_before_it_runs(monkeypatch) -> None:
+    """A commit made while a long run runs is not the run's: ``run_main`` asks git before ``main``."""
+    from legged_thermal import provenance
+    from legged_thermal.cli import run_main
+
+    monkeypatch.delenv("LEGGED_THERMAL_GIT_COMMIT", raising=False)
+    provenance._checkout_commit.cache_clear()
+    assert run_main(lambda: provenance._checkout_commit.cache_info().currsize) == 1
+
+
 PROVENANCE_KEYS = {"git_commit", "device_name", "date", "command", "seed", "versions"}
 """What every result JSON's ``run_info`` records: the commit, the machine, when and how it was made."""
 
