@@ -164,11 +164,12 @@ def test_scale_is_monotone_in_temperature() -> None:
 
 
 def test_fallbacks_come_in_order_and_walking_resumes_once_cooled() -> None:
-    """Hot and heating: the scale falls to its floor, then the robot stands, then lies down, each after
-    the fallback delay; cooled by the resume margin under T_lim and under the 58.5 C at which it stopped
-    walking, it walks again at the floor. A motor within the emergency margin of T_max lies down at once."""
-    cfg = GovernorConfig()
-    g = governor(estimator=FROZEN)
+    """Hot and heating, with ``stand``: the scale falls to its floor, then the robot stands, then lies
+    down, each after the fallback delay; cooled by the resume margin under T_lim and under the 58.5 C at
+    which it stopped walking, it walks again at the floor. A motor within the emergency margin of T_max
+    lies down at once."""
+    cfg = GovernorConfig(stand=True)
+    g = governor(estimator=FROZEN, stand=True)
     g.reset(torch.ones(1, dtype=torch.bool), torch.tensor([[58.5]]))
     modes, scales = [], []
     for _ in range(round(40.0 / DT)):
@@ -190,6 +191,22 @@ def test_fallbacks_come_in_order_and_walking_resumes_once_cooled() -> None:
     hot = 60.0 - cfg.emergency_margin_C
     g.update(torch.tensor([[hot]]), torch.tensor([[0.0]]), torch.zeros(1, 1))
     assert int(g.state.mode[0]) == LIE
+
+
+def test_without_standing_the_slowest_walk_falls_back_to_lying_down() -> None:
+    """``stand`` off: one fallback delay after the scale reaches its floor, the robot lies down."""
+    cfg = GovernorConfig()
+    assert not cfg.stand
+    g = governor(estimator=FROZEN)
+    g.reset(torch.ones(1, dtype=torch.bool), torch.tensor([[58.5]]))
+    modes, scales = [], []
+    for _ in range(round(30.0 / DT)):
+        scales.append(float(g.update(torch.tensor([[58.5]]), torch.tensor([[12.0]]), torch.zeros(1, 1))[0]))
+        modes.append(int(g.state.mode[0]))
+    changes = [k for k in range(1, len(modes)) if modes[k] != modes[k - 1]]
+    assert [modes[k] for k in changes] == [LIE]
+    floor_at = next(k for k, s in enumerate(scales) if s <= cfg.min_scale)
+    assert (changes[0] - floor_at) * DT == pytest.approx(cfg.fallback_delay_s, abs=2 * DT)
 
 
 def test_closed_loop_keeps_a_motor_under_t_max_without_chatter() -> None:

@@ -23,8 +23,9 @@ of eq. 8 with the network (``docs/THERMAL.md``); where the temperature is far be
 fast rise binds, near it the prediction must stay under T_lim.
 
 Fallbacks, in order (``mode``): walking with s in [``min_scale``, 1]; standing (s = 0) once s has sat at
-``min_scale`` with v > 0 for ``fallback_delay_s``; lying down once standing has been unsafe as long, or at
-once when a motor comes within ``emergency_margin_C`` of T_max. From standing or lying down it walks
+``min_scale`` with v > 0 for ``fallback_delay_s``; lying down once standing has been unsafe as long (at
+once from the slowest walk with ``stand`` off), or at once when a motor comes within ``emergency_margin_C``
+of T_max. From standing or lying down it walks
 again, at ``min_scale``, once the hottest motor has cooled ``resume_margin_C`` under T_lim and under its
 temperature when walking stopped: minutes later, so the modes do not chatter. How a robot lies down and
 stands up again (:class:`RestConfig`) is the controller's and the evaluation's part, not the governor's.
@@ -101,6 +102,10 @@ class GovernorConfig:
     fallback_delay_s: float = 10.0
     """How long a mode must be unsafe before the next fallback [s]: longer than ``heat_filter_s``, so that
     the prediction has seen the slower gait's heat."""
+    stand: bool = False
+    """Whether the first fallback is standing (the policy at a zero command); off, the slowest walk falls
+    back to lying down. Off for the A1: the shipped policies stand no cooler than they walk slowly, and one
+    stands badly enough with 3 kg to fall (``docs/RESULTS.md``, the governor)."""
     resume_margin_C: float = 3.0
     """Standing or lying down ends when the hottest motor is this far under T_lim and under its
     temperature when walking stopped [K]."""
@@ -342,7 +347,7 @@ class ThermalGovernor:
         self._stopped_C = torch.where(walking, hottest.clamp(max=self.t_limit), self._stopped_C)
         cooled = ~walking & (hottest <= self._stopped_C - cfg.resume_margin_C)
         mode = torch.where(cooled, WALK, self._mode)
-        mode = torch.where(due, (self._mode + 1).clamp(max=LIE), mode)
+        mode = torch.where(due, (self._mode + (1 if cfg.stand else LIE)).clamp(max=LIE), mode)
         mode = torch.where(emergency, LIE, mode)
         self._unsafe_s.masked_fill_(mode != self._mode, 0.0)
         self._scale = torch.where(
