@@ -87,7 +87,7 @@ def _rollout(runner: Any) -> Any:
     logger; the last observations."""
     env, alg = runner.env, runner.alg
     obs = env.get_observations()
-    for _ in range(runner.cfg["num_stepsper_env_differences"]):
+    for _ in range(runner.cfg["num_steps_per_env"]):
         actions = alg.act(obs)
         obs, rewards, dones, extras = env.step(actions)
         alg.process_env_step(obs, rewards, dones, extras)

@@ -25,3 +25,20 @@ def test_per_env_takes_each_envs_largest_time_local_difference() -> None:
     other["advantages"] -= 9.0
     expected = torch.tensor([[0.0, 0.0], [0.5, 0.0], [0.0, 1.0]])
     assert torch.equal(per_env_differences(reference, other), expected)
+
+
+def test_the_check_runs_on_the_cpu_and_finds_no_difference() -> None:
+    """On the CPU the graph code runs eagerly and bit for bit: no spread, no difference, the check passes."""
+    import argparse
+
+    from legged_thermal.bench_graphs import check
+    from legged_thermal.config import build
+    from legged_thermal.envs.config import TaskConfig
+    from legged_thermal.envs.tasks import TASKS
+
+    def task_config(extra: list[str]) -> TaskConfig:
+        return build(TaskConfig, TASKS.get("a1_thermal").files(), ["seed=1", *extra])
+
+    result = check(argparse.Namespace(check_envs=2, device="cpu", seed=1), task_config)
+    assert result["passed"] and result["rollout_over_spread"] == 0.0
+    assert len(result["graph_per_step"]) == len(result["spread_per_step"]) > 0
