@@ -163,6 +163,17 @@ def test_scale_is_monotone_in_temperature() -> None:
     assert torch.all(scale.diff() <= 0.0) and float(scale[0]) == 1.0 and float(scale[-1]) < 1.0
 
 
+def run_hot(g: ThermalGovernor, seconds: float) -> tuple[list[int], list[float], list[int]]:
+    """A motor held at 58.5 C under 12 N m for ``seconds``: the mode and scale after each update, and the
+    updates at which the mode changed."""
+    g.reset(torch.ones(1, dtype=torch.bool), torch.tensor([[58.5]]))
+    modes, scales = [], []
+    for _ in range(round(seconds / DT)):
+        scales.append(float(g.update(torch.tensor([[58.5]]), torch.tensor([[12.0]]), torch.zeros(1, 1))[0]))
+        modes.append(int(g.state.mode[0]))
+    return modes, scales, [k for k in range(1, len(modes)) if modes[k] != modes[k - 1]]
+
+
 def test_fallbacks_come_in_order_and_walking_resumes_once_cooled() -> None:
     """Hot and heating, with ``stand``: the scale falls to its floor, then the robot stands, then lies
     down, each after the fallback delay; cooled by the resume margin under T_lim and under the 58.5 C at
@@ -170,12 +181,7 @@ def test_fallbacks_come_in_order_and_walking_resumes_once_cooled() -> None:
     lies down at once."""
     cfg = GovernorConfig(stand=True)
     g = governor(estimator=FROZEN, stand=True)
-    g.reset(torch.ones(1, dtype=torch.bool), torch.tensor([[58.5]]))
-    modes, scales = [], []
-    for _ in range(round(40.0 / DT)):
-        scales.append(float(g.update(torch.tensor([[58.5]]), torch.tensor([[12.0]]), torch.zeros(1, 1))[0]))
-        modes.append(int(g.state.mode[0]))
-    changes = [k for k in range(1, len(modes)) if modes[k] != modes[k - 1]]
+    modes, scales, changes = run_hot(g, 40.0)
     assert [modes[k] for k in changes] == [STAND, LIE]
     floor_at = next(k for k, s in enumerate(scales) if s <= cfg.min_scale)
     assert floor_at * DT == pytest.approx((1.0 - cfg.min_scale) / cfg.max_rate, abs=0.1)
@@ -198,12 +204,7 @@ def test_without_standing_the_slowest_walk_falls_back_to_lying_down() -> None:
     cfg = GovernorConfig()
     assert not cfg.stand
     g = governor(estimator=FROZEN)
-    g.reset(torch.ones(1, dtype=torch.bool), torch.tensor([[58.5]]))
-    modes, scales = [], []
-    for _ in range(round(30.0 / DT)):
-        scales.append(float(g.update(torch.tensor([[58.5]]), torch.tensor([[12.0]]), torch.zeros(1, 1))[0]))
-        modes.append(int(g.state.mode[0]))
-    changes = [k for k in range(1, len(modes)) if modes[k] != modes[k - 1]]
+    modes, scales, changes = run_hot(g, 30.0)
     assert [modes[k] for k in changes] == [LIE]
     floor_at = next(k for k, s in enumerate(scales) if s <= cfg.min_scale)
     assert (changes[0] - floor_at) * DT == pytest.approx(cfg.fallback_delay_s, abs=2 * DT)
