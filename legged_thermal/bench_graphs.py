@@ -116,6 +116,27 @@ def per_env_differences(reference: dict[str, Any], other: dict[str, Any]) -> Any
     ).amax(0)
 
 
+def fields_apart(reference: dict[str, Any], other: dict[str, Any], step: int, top: int = 5) -> dict[str, Any]:
+    """At ``step``, the :data:`SPREAD_QUANTILE` over envs of each time-local field's largest difference, the
+    ``top`` largest, and the columns of each where it is largest (``obs/critic[41]``): which tensor a capture
+    got wrong."""
+    import torch
+
+    found = {}
+    for key in reference:
+        if key in TIME_GLOBAL:
+            continue
+        apart = (
+            (reference[key][step].float() - other[key][step].float())
+            .abs()
+            .reshape(reference[key].shape[1], -1)
+        )
+        per_column = torch.quantile(apart, SPREAD_QUANTILE, dim=0)
+        for column in per_column.argsort(descending=True)[:top].tolist():
+            found[f"{key}[{column}]"] = float(f"{per_column[column]:.3g}")
+    return dict(sorted(found.items(), key=lambda item: -item[1])[:top])
+
+
 def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> dict[str, Any]:
     """One rollout and one update, eagerly twice and with graphs, from the same state: three envs of
     ``--check-envs`` built alike, runners seeded alike, the same random draws.
@@ -133,7 +154,8 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
         Per step of the rollout, the :data:`SPREAD_QUANTILE` over envs of the eager-vs-eager
         (``spread_per_step``) and eager-vs-graph (``graph_per_step``) differences and the graph's largest
         (``graph_max_per_step``); ``rollout_over_spread``, the largest ratio of the graph's to the spread
-        plus :data:`SPREAD_FLOOR`; the largest differences of the weights and losses after the update; with
+        plus :data:`SPREAD_FLOOR`, at ``worst_step``, and there the fields furthest apart
+        (:func:`fields_apart`); the largest differences of the weights and losses after the update; with
         :data:`CHECK_TOLERANCES`, the keys that exceed them (``failed``) and ``passed``.
     """
     import torch
@@ -158,6 +180,9 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
     spread = per_env_differences(reference, _storage_tensors(again.alg.storage))
     apart = per_env_differences(reference, captured)
     spread_q, apart_q = (torch.quantile(d, SPREAD_QUANTILE, dim=1) for d in (spread, apart))
+    ratio = apart_q / (spread_q + SPREAD_FLOOR)
+    worst = int(ratio.argmax())
+    worst_fields = fields_apart(reference, captured, worst)
     with torch.inference_mode():  # the rollout's tensors are inference tensors
         for name, tensor in captured.items():
             tensor.copy_(reference[name])
@@ -177,7 +202,9 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
         "spread_per_step": [float(f"{d:.3g}") for d in spread_q.tolist()],
         "graph_per_step": [float(f"{d:.3g}") for d in apart_q.tolist()],
         "graph_max_per_step": [float(f"{d:.3g}") for d in apart.amax(1).tolist()],
-        "rollout_over_spread": float((apart_q / (spread_q + SPREAD_FLOOR)).max()),
+        "rollout_over_spread": float(ratio[worst]),
+        "worst_step": worst,
+        "fields_apart_at_worst_step": worst_fields,
         "update_weights_max_abs_diff": max(weights),
         "update_losses_max_abs_diff": max(abs(losses[0][k] - losses[1][k]) for k in losses[0]),
     }

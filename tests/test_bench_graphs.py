@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from legged_thermal.bench_graphs import per_env_differences
+from legged_thermal.bench_graphs import fields_apart, per_env_differences
 
 
 def test_per_env_takes_each_envs_largest_time_local_difference() -> None:
@@ -27,6 +27,22 @@ def test_per_env_takes_each_envs_largest_time_local_difference() -> None:
     assert torch.equal(per_env_differences(reference, other), expected)
 
 
+def test_fields_apart_names_the_columns_most_envs_differ_in() -> None:
+    steps, envs = 2, 10
+    reference = {
+        "obs/critic": torch.zeros(steps, envs, 6),
+        "actions": torch.zeros(steps, envs, 12),
+        "returns": torch.zeros(steps, envs, 1),
+    }
+    other = {k: v.clone() for k, v in reference.items()}
+    other["obs/critic"][1, :, 4] = 2.0  # every env: a stale tensor
+    other["actions"][1, 0, 3] = 7.0  # one env: chaos, below the 0.9 quantile over envs
+    other["returns"] += 9.0  # depends on the whole rollout: left out
+    found = fields_apart(reference, other, step=1, top=2)
+    assert found == {"obs/critic[4]": 2.0, "actions[3]": 0.7}  # 0.9 quantile of nine 0s and a 7
+    assert set(fields_apart(reference, other, step=0).values()) == {0.0}
+
+
 def test_the_check_runs_on_the_cpu_and_finds_no_difference() -> None:
     """On the CPU the graph code runs eagerly and bit for bit: no spread, no difference, the check passes."""
     import argparse
@@ -41,4 +57,5 @@ def test_the_check_runs_on_the_cpu_and_finds_no_difference() -> None:
 
     result = check(argparse.Namespace(check_envs=2, device="cpu", seed=1), task_config)
     assert result["passed"] and result["rollout_over_spread"] == 0.0
+    assert all(value == 0.0 for value in result["fields_apart_at_worst_step"].values())
     assert len(result["graph_per_step"]) == len(result["spread_per_step"]) > 0

@@ -26,11 +26,10 @@ from legged_thermal.envs.tasks import TASKS
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
 
-EVENTS = (
-    "env.episode_length_s=0.3",  # 15 steps: time-outs, and so reset-mode draws, inside a 24-step rollout
-    "randomisation.payload_mass.interval_s=0.1",  # an interval term due every 5 steps
-    "randomisation.joint_friction.interval_s=0.1",  # refreshes the solver's model amid the replays
-)
+TIME_OUTS = "env.episode_length_s=0.3"  # 15 steps: time-outs, and so reset-mode draws, in a 24-step rollout
+PAYLOAD_INTERVAL = "randomisation.payload_mass.interval_s=0.1"  # an interval term due every 5 steps
+FRICTION_INTERVAL = "randomisation.joint_friction.interval_s=0.1"  # refreshes the solver's model amid replays
+EVENTS = (TIME_OUTS, PAYLOAD_INTERVAL, FRICTION_INTERVAL)
 
 
 def _task_config(*overrides: str) -> TaskConfig:
@@ -52,8 +51,14 @@ def test_captured_rollout_and_update_match_eager() -> None:
     assert result["passed"]
 
 
-def test_capture_with_resets_and_interval_terms_matches_eager() -> None:
-    result = _check(*EVENTS)
+@pytest.mark.parametrize(
+    "events",
+    [(TIME_OUTS,), (PAYLOAD_INTERVAL,), (FRICTION_INTERVAL,), EVENTS],
+    ids=["time-outs", "payload-interval", "friction-interval", "all"],
+)
+def test_capture_with_resets_and_interval_terms_matches_eager(events: tuple[str, ...]) -> None:
+    """Each event amid the replays alone (which one a capture gets wrong), then all of them."""
+    result = _check(*events)
     for key, bound in CHECK_TOLERANCES.items():
         assert result[key] <= bound, f"{key} = {result[key]:.3g} > {bound:g}"
 
