@@ -70,7 +70,9 @@ class StandIns:
     "capture" returns a graph whose replay runs the captured Python again; every call is listed.
 
     A real replay reads the tensors the capture saw: before each replay, every tensor of the env's objects
-    must be the one it was when the graph was captured (but the outputs in ``env.extras``)."""
+    must be the one it was when the graph was captured (but the outputs in ``env.extras``). It writes the
+    tensors the capture made and runs no Python: a stand-in replay copies the step's outputs into the
+    captured step's and leaves ``GraphStepEnv.outputs`` as it found it."""
 
     def __init__(self, step: GraphStepEnv, monkeypatch: pytest.MonkeyPatch) -> None:
         self.calls: list[str] = []
@@ -85,14 +87,23 @@ class StandIns:
             def __init__(self, fn: Callable[[], None]) -> None:
                 self.fn = fn
                 self.seen: dict[str, int] | None = None
+                self.made: Any = None
 
             def replay(inner) -> None:
                 self.calls.append("replay")
-                if inner.seen is None:  # the replay right after the capture: what the capture saw
+                first = inner.seen is None  # the replay right after the capture: what the capture saw
+                if first:
                     inner.seen = identities()
                 now = identities()
                 assert now == inner.seen, [k for k in inner.seen if now.get(k) != inner.seen[k]]
+                before = step.outputs
                 inner.fn()
+                if step.outputs is not before:  # graph B: its outputs are the captured step's tensors
+                    if first:
+                        inner.made = step.outputs
+                    else:
+                        copy_into(inner.made, step.outputs)
+                        step.outputs = before
 
         def eager_step(*, hoisted: bool) -> None:
             if not hoisted:
@@ -107,6 +118,18 @@ class StandIns:
     def take(self) -> list[str]:
         calls, self.calls = self.calls, []
         return calls
+
+
+def copy_into(made: Any, new: Any) -> None:
+    """Copy the tensors of ``new`` into those of ``made`` (tuples, dicts and TensorDicts of tensors)."""
+    if isinstance(made, torch.Tensor):
+        made.copy_(new)
+    elif isinstance(made, tuple | list):
+        for a, b in zip(made, new, strict=True):
+            copy_into(a, b)
+    elif isinstance(made, dict) or hasattr(made, "keys"):
+        for key in made.keys():  # noqa: SIM118 (TensorDict)
+            copy_into(made[key], new[key])
 
 
 CAPTURE = ["capture", "replay", "capture", "replay"]

@@ -109,7 +109,10 @@ class GraphStepEnv(VecEnv):
         self.nan = torch.zeros((), dtype=torch.bool, device=self.device)
         """Whether an observation or reward was NaN since the last rollout's end."""
         self.outputs: StepOutputs | None = None
-        """Graph B's outputs (overwritten by every replay)."""
+        """This step's outputs: an eager step's, or graph B's (overwritten by every replay)."""
+        self.graph_outputs: StepOutputs | None = None
+        """Graph B's outputs: a replay writes them, and an eager step amid the replays must not stand in
+        for them."""
         self.steps_taken = 0
         self.graphs: tuple[Any, Any] | None = None
         self.warmup_left = WARMUP_STEPS
@@ -157,6 +160,7 @@ class GraphStepEnv(VecEnv):
                     graph_a.replay()
                     self._physics()
                     graph_b.replay()
+                    self.outputs = self.graph_outputs
             finally:
                 env.randomisation.unstage()
         outputs = self._copy_outputs()
@@ -174,6 +178,7 @@ class GraphStepEnv(VecEnv):
     def drop_graphs(self) -> None:
         """Forget the graphs: the next steps warm up and capture again."""
         self.graphs = None
+        self.graph_outputs = None
         self.warmup_left = WARMUP_STEPS
         self.keep.clear()
 
@@ -264,7 +269,7 @@ class GraphStepEnv(VecEnv):
         graph_a = self._graph(self._part_a)
         self._physics()
         graph_b = self._graph(self._part_b)
-        self.graphs = (graph_a, graph_b)
+        self.graphs, self.graph_outputs = (graph_a, graph_b), self.outputs
 
     def _graph(self, fn: Callable[[], None]) -> Any:
         """``fn`` captured and replayed once; raises if that changed host state (a replay would not)."""
