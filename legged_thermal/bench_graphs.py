@@ -102,18 +102,22 @@ def _storage_tensors(storage: Any) -> dict[str, Any]:
     return tensors | {f"param/{i}": p for i, p in enumerate(storage.distribution_params)}
 
 
+def _time_local_differences(reference: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
+    """Each time-local storage field's absolute difference, (T, N, columns)."""
+    steps, envs = reference["actions"].shape[:2]
+    return {
+        key: (reference[key].float() - other[key].float()).abs().reshape(steps, envs, -1)
+        for key in reference
+        if key not in TIME_GLOBAL
+    }
+
+
 def per_env_differences(reference: dict[str, Any], other: dict[str, Any]) -> Any:
     """(T, N): each step's and env's largest absolute difference over the time-local storage fields."""
     import torch
 
-    steps, envs = reference["actions"].shape[:2]
-    return torch.stack(
-        [
-            (reference[k].float() - other[k].float()).abs().reshape(steps, envs, -1).amax(-1)
-            for k in reference
-            if k not in TIME_GLOBAL
-        ]
-    ).amax(0)
+    differences = _time_local_differences(reference, other).values()
+    return torch.stack([difference.amax(-1) for difference in differences]).amax(0)
 
 
 def fields_apart(reference: dict[str, Any], other: dict[str, Any], step: int, top: int = 5) -> dict[str, Any]:
@@ -123,15 +127,8 @@ def fields_apart(reference: dict[str, Any], other: dict[str, Any], step: int, to
     import torch
 
     found = {}
-    for key in reference:
-        if key in TIME_GLOBAL:
-            continue
-        apart = (
-            (reference[key][step].float() - other[key][step].float())
-            .abs()
-            .reshape(reference[key].shape[1], -1)
-        )
-        per_column = torch.quantile(apart, SPREAD_QUANTILE, dim=0)
+    for key, difference in _time_local_differences(reference, other).items():
+        per_column = torch.quantile(difference[step], SPREAD_QUANTILE, dim=0)
         for column in per_column.argsort(descending=True)[:top].tolist():
             found[f"{key}[{column}]"] = float(f"{per_column[column]:.3g}")
     return dict(sorted(found.items(), key=lambda item: -item[1])[:top])

@@ -127,7 +127,7 @@ def copy_into(made: Any, new: Any) -> None:
     elif isinstance(made, tuple | list):
         for a, b in zip(made, new, strict=True):
             copy_into(a, b)
-    elif isinstance(made, dict) or hasattr(made, "keys"):
+    elif hasattr(made, "keys"):  # dicts and TensorDicts
         for key in made.keys():  # noqa: SIM118 (TensorDict)
             copy_into(made[key], new[key])
 
