@@ -381,6 +381,8 @@ class A1ThermalEnv(VecEnv):
         lin_err = torch.linalg.vector_norm(data.command[:, :2] - data.base_lin_vel_b[:, :2], dim=1)
         log["tracking/lin_vel_xy_error"] = lin_err.mean()
         log["tracking/ang_vel_z_error"] = torch.abs(data.command[:, 2] - data.base_ang_vel_b[:, 2]).mean()
+        # The fastest trunk of the step: a robot over the simulator's runaway bound has been put back.
+        log["tracking/max_base_speed_mps"] = torch.linalg.vector_norm(data.base_lin_vel_b, dim=1).max()
         # 1 when the simulator dropped contacts or constraint rows this step (its mean: the fraction of
         # such steps); a device tensor, read only when the logger reads the log.
         log["sim/contact_overflow"] = (self.sim.contact_overflow != 0).any().float()

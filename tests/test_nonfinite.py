@@ -100,3 +100,48 @@ def test_ppo_stays_finite_and_bootstraps_the_blown_up_transition(poison_world) -
     assert all(torch.isfinite(torch.tensor(value)) for value in losses.values()), losses
     for module in (alg.actor, alg.critic):
         assert all(parameter.isfinite().all() for parameter in module.parameters())
+
+
+@pytest.mark.parametrize("backend", ["newton", "mujoco"])
+@pytest.mark.parametrize(
+    ("field", "column", "limit"),
+    [("joint_vel", 0, "runaway_ang_speed"), ("base_ang_vel_w", 2, "runaway_ang_speed")],
+)
+def test_a_runaway_but_finite_world_is_put_back_at_its_bound(
+    backend: str, field: str, column: int, limit: str
+) -> None:
+    """A finite blow-up: a speed just over its bound flags the world and puts it back at rest; just under
+    it, nothing happens. The guard alone, on the state as the step leaves it."""
+    from legged_thermal.sim import make_sim
+    from legged_thermal.sim.config import SimConfig
+
+    cfg = SimConfig()
+    sim = make_sim(backend, cfg, 3, "cpu", seed=0)
+    sim.step(sim.default_joint_pos.expand(3, -1))
+    bound = getattr(cfg, limit)
+    for speed, flagged in ((0.99 * bound, False), (1.01 * bound, True)):
+        _set_speed(sim, field, world=1, column=column, value=speed)
+        _run_guard(sim)
+        assert sim.nonfinite.tolist() == [False, flagged, False], speed
+    assert float(sim.joint_vel[1].abs().max()) == 0.0  # put back at rest
+
+
+def _set_speed(sim, field: str, world: int, column: int, value: float) -> None:
+    """One speed of one world in the simulator's own state (MuJoCo: MjData; Newton: the state's view)."""
+    if hasattr(sim, "datas"):  # the guard reads the tensors read from MjData
+        getattr(sim, field)[world, column] = value
+    elif field == "joint_vel":
+        sim.joint_vel[world, column] = value
+    else:  # Newton: the free joint's speeds are joint_qd[0:3] linear, [3:6] angular, in the world frame
+        import warp as wp
+
+        qd = wp.to_torch(sim.state_0.joint_qd).view(sim.num_envs, -1)
+        qd[world, 3 + column] = value
+
+
+def _run_guard(sim) -> None:
+    if hasattr(sim, "datas"):
+        sim._put_back_nonfinite_robots(torch.zeros(sim.num_envs, 12).numpy())
+        sim._read_state(slice(None))
+    else:
+        sim._put_back_nonfinite_worlds()

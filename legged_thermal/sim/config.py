@@ -82,6 +82,15 @@ class SimConfig:
     use_cuda_graph: bool = True
     """Capture the whole control step (all substeps) as one CUDA graph on CUDA devices."""
 
+    runaway_lin_speed: float = 6.0
+    """Trunk speed [m/s] above which a robot counts as diverged and is put back like a non-finite one
+    (:mod:`legged_thermal.sim.nonfinite`): over twice a fall's 2.6 m/s from the spawn height, five times
+    the fastest command. Training runs saw finite blow-ups at tens of m/s (docs/RESULTS.md, "Open")."""
+
+    runaway_ang_speed: float = 100.0
+    """Trunk or joint angular speed [rad/s] above which a robot counts as diverged (as above): about five
+    times the motor's 21 rad/s."""
+
     robot: str = "a1"
     """The robot's description (:data:`legged_thermal.sim.robot.ROBOT_MODELS`): ``"a1"``, the project's, or
     ``"a1_menagerie"``, MuJoCo Menagerie's (plain-MuJoCo backend only; its own contact options and passive
@@ -106,7 +115,7 @@ class SimConfig:
             self,
             positive=(
                 "sim_dt", "decimation", "torque_limit", "base_init_height", "env_spacing", "hfield_cell_size",
-                "solver_iterations", "ls_iterations",
+                "solver_iterations", "ls_iterations", "runaway_lin_speed", "runaway_ang_speed",
             ),
             non_negative=("kp", "kd", "height_noise", "max_slope", "hfield_border", "nconmax", "njmax"),
         )  # fmt: skip

@@ -222,6 +222,8 @@ def put_back_nonfinite_kernel(
     nominal_q: wp.array2d[wp.float32],
     coords_per_world: int,
     dofs_per_world: int,
+    max_lin_speed: float,
+    max_ang_speed: float,
     # in-out
     joint_q: wp.array[wp.float32],
     joint_qd: wp.array[wp.float32],
@@ -232,8 +234,10 @@ def put_back_nonfinite_kernel(
     # output
     nonfinite: wp.array[wp.bool],
 ):
-    """Flag each world whose joint coordinates, speeds or RMS torques hold a NaN or an inf, and give it
-    the nominal state: ``nominal_q`` at rest, the target history at its joint angles, zero torques."""
+    """Flag each world whose joint coordinates, speeds or RMS torques hold a NaN or an inf, or whose trunk
+    speed exceeds ``max_lin_speed`` or an angular speed (trunk or joint) ``max_ang_speed`` (a blow-up that
+    stayed finite), and give it the nominal state: ``nominal_q`` at rest, the target history at its joint
+    angles, zero torques."""
     w = wp.tid()
     q0, d0 = w * coords_per_world, w * dofs_per_world
     bad = wp.int32(0)  # a dynamic variable: changed inside the loops
@@ -241,8 +245,12 @@ def put_back_nonfinite_kernel(
         if not wp.isfinite(joint_q[q0 + i]):
             bad = wp.int32(1)
     for i in range(dofs_per_world):
-        if not wp.isfinite(joint_qd[d0 + i]):
+        qd = joint_qd[d0 + i]
+        if not wp.isfinite(qd) or (i >= 3 and wp.abs(qd) > max_ang_speed):
             bad = wp.int32(1)
+    v = wp.vec3(joint_qd[d0], joint_qd[d0 + 1], joint_qd[d0 + 2])
+    if wp.length(v) > max_lin_speed:
+        bad = wp.int32(1)
     for j in range(NUM_JOINTS):
         if not wp.isfinite(torque_rms[w, j]):
             bad = wp.int32(1)

@@ -1,13 +1,14 @@
-"""Robots whose physics state became non-finite (a solver blow-up, NaN or inf): found after every step,
-put back in the standing pose and flagged, on both backends.
+"""Robots whose physics state became non-finite (a solver blow-up, NaN or inf) or ran away (a blow-up that
+stayed finite: a speed beyond :attr:`SimConfig.runaway_lin_speed` or ``runaway_ang_speed``): found after
+every step, put back in the standing pose and flagged, on both backends.
 
 After :meth:`SimBackend.step` the backend's ``nonfinite`` (N,) bool marks the robots whose joint state
-or RMS torque held a NaN or an inf at the end of the step. Their state has been replaced by the nominal
-one (trunk at ``base_init_height`` above the spawn point, upright, joints at the default pose, at rest;
-action-delay history at the default pose; torques and contact forces zero), so that every state tensor
-is finite; the other robots are untouched. The env starts a new episode for the flagged robots in the
-same step (:class:`legged_thermal.envs.a1_thermal.A1ThermalEnv`), which also resets the thermal network
-and the randomisation of those robots.
+or RMS torque held a NaN or an inf, or whose speeds ran away, at the end of the step. Their state has
+been replaced by the nominal one (trunk at ``base_init_height`` above the spawn point, upright, joints
+at the default pose, at rest; action-delay history at the default pose; torques and contact forces
+zero), so that every state tensor is finite; the other robots are untouched. The env starts a new
+episode for the flagged robots in the same step (:class:`legged_thermal.envs.a1_thermal.A1ThermalEnv`),
+which also resets the thermal network and the randomisation of those robots.
 
 - :class:`NewtonNonfiniteGuard` (:class:`~legged_thermal.sim.newton.A1Sim`): one Warp kernel finds and
   replaces them, the solver's per-world buffers (warm start, applied forces) of those worlds are cleared
@@ -79,7 +80,13 @@ class NewtonNonfiniteGuard:
         wp.launch(
             self._kernels.put_back_nonfinite_kernel,
             dim=n,
-            inputs=[self._nominal_q, self._coords_per_world, self._dofs_per_world],
+            inputs=[
+                self._nominal_q,
+                self._coords_per_world,
+                self._dofs_per_world,
+                self.cfg.runaway_lin_speed,
+                self.cfg.runaway_ang_speed,
+            ],
             outputs=[
                 state.joint_q,
                 state.joint_qd,
@@ -112,6 +119,7 @@ class MujocoNonfiniteGuard:
     each step, with the step's sum of squared PD torques (N, 12).
     """
 
+    cfg: Any
     num_envs: int
     datas: list[Any]
     default_joint_pos: torch.Tensor
@@ -137,8 +145,12 @@ class MujocoNonfiniteGuard:
         and reset them to the nominal state."""
         state = (self.base_pos, self.base_quat, self.base_lin_vel_w, self.base_ang_vel_w)
         finite = torch.isfinite(torch.cat([*state, self.joint_pos, self.joint_vel], dim=1)).all(dim=1)
+        spin = torch.cat([self.base_ang_vel_w, self.joint_vel], dim=1).abs().amax(dim=1)
+        runaway = (torch.linalg.vector_norm(self.base_lin_vel_w, dim=1) > self.cfg.runaway_lin_speed) | (
+            spin > self.cfg.runaway_ang_speed
+        )
         flags = self._nonfinite_np
-        flags[:] = ~finite.numpy() | ~np.isfinite(tau_sq).all(axis=1)
+        flags[:] = ~finite.numpy() | runaway.numpy() | ~np.isfinite(tau_sq).all(axis=1)
         for i, d in enumerate(self.datas):
             for warning in self._bad_state_warnings:
                 if d.warning[warning].number:
