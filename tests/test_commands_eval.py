@@ -21,7 +21,7 @@ from legged_thermal.eval.commands import (
     training_ranges,
 )
 from legged_thermal.eval.commands import main as commands_main
-from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path, summarise
+from legged_thermal.eval.scenario import Scenario, curve, load_policy_for_eval, policy_path, summarise
 from legged_thermal.learning.export import read_policy_spec
 
 STATS = {f"{a}_error_mean" for a in AXES} | {f"{a}_mean" for a in AXES}
@@ -34,6 +34,7 @@ ROW_KEYS = {
     "num_envs",
     "falls",
     "tripped",
+    "curve",
     "nonfinite_resets",
     *STATS,
     "samples",
@@ -71,12 +72,12 @@ def test_tracking_without_samples_is_null() -> None:
 
 
 def test_range_flags() -> None:
-    """The a1_thermal task trains v_x 0-1.2, v_y +-0.3, yaw +-0.6; every command lies in the paper's."""
+    """The a1_thermal task trains v_x -0.5 to 1.2, v_y +-0.3, yaw +-0.6; every command lies in the paper's."""
     training, paper = training_ranges("a1_thermal"), paper_ranges()
-    assert training == {"lin_vel_x": (0.0, 1.2), "lin_vel_y": (-0.3, 0.3), "ang_vel_yaw": (-0.6, 0.6)}
+    assert training == {"lin_vel_x": (-0.5, 1.2), "lin_vel_y": (-0.3, 0.3), "ang_vel_yaw": (-0.6, 0.6)}
     assert paper == {"lin_vel_x": (-1.0, 1.2), "lin_vel_y": (-0.6, 0.6), "ang_vel_yaw": (-1.0, 1.0)}
     outside = {c.name for c in COMMANDS if not inside(c.velocity, training)}
-    assert outside == {"backward_0.5", "left_0.6", "right_0.6", "turn_left_1.0", "turn_right_1.0"}
+    assert outside == {"left_0.6", "right_0.6", "turn_left_1.0", "turn_right_1.0"}
     assert all(inside(c.velocity, paper) for c in COMMANDS)
     assert len({c.name for c in COMMANDS}) == len(COMMANDS)
 
@@ -112,6 +113,24 @@ def test_the_statistic_is_the_endurance_tallys_for_vx() -> None:
     assert stats["samples"] == summary["samples"] > 0
     assert stats["vx_error_mean"] == pytest.approx(summary["vx_error_mean"], abs=2e-4)
     assert stats["vx_mean"] == pytest.approx(summary["vx_mean"], abs=2e-4)
+    assert stats["yaw_rate_error_mean"] == pytest.approx(summary["yaw_rate_error_mean"], abs=2e-4)
+    assert stats["yaw_rate_mean"] == pytest.approx(summary["yaw_rate_mean"], abs=2e-4)
+    assert summary["yaw_rate_command"] == 0.5 and summary["curve"] is None  # a turning command
+
+
+@pytest.mark.parametrize(
+    ("command", "error", "expected"),
+    [
+        ((1.0, 0.0, 0.0), 0.06, True),
+        ((1.0, 0.0, 0.0), 0.04, False),
+        ((0.0, 0.0, 0.6), 0.3, None),
+        ((1.0, 0.0, 0.0), None, None),
+    ],
+)
+def test_a_straight_command_walked_with_a_yaw_rate_error_is_a_curve(
+    command: tuple[float, float, float], error: float | None, expected: bool | None
+) -> None:
+    assert curve(command, error) is expected
 
 
 def test_a_command_that_cannot_run_says_so() -> None:

@@ -41,6 +41,8 @@ ROW_KEYS = {
     "tripped",
     "nonfinite_resets",
     "vx_error_mean",
+    "yaw_rate_mean",
+    "curve",
     "hottest_motor",
     "peak_temperature_C",
     "error",
@@ -141,7 +143,7 @@ def test_cli_table_and_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert robustness_main([*args, "--condition", "nominal", "--condition", "payload_5kg"]) == 0
     captured = capsys.readouterr()
     lines = captured.out.strip().splitlines()
-    assert lines[1].split()[:5] == ["condition", "falls", "vx", "error", "hottest"]
+    assert lines[1].split()[:7] == ["condition", "falls", "vx", "error", "yaw", "rate", "hottest"]
     assert [line.split()[0] for line in lines[2:4]] == ["nominal", "payload_5kg"]
     result = json.loads(lines[-1])
     assert [row["condition"] for row in result["rows"]] == ["nominal", "payload_5kg"]

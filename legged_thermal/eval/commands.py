@@ -203,14 +203,14 @@ def run_command(
     controller) in ``base`` with that command on ``device``; ``ranges``: ``training`` and ``paper`` command
     ranges. An error while building or running it becomes the row's ``error``, with null statistics."""
     from legged_thermal.cli import one_line
-    from legged_thermal.eval.scenario import load_policy_for_eval
+    from legged_thermal.eval.scenario import curve, load_policy_for_eval
     from legged_thermal.eval.sim2sim import controller_overrides
 
     row: dict[str, Any] = {"command": command.name, "description": command.description}
     row["velocity"] = list(command.velocity)
     row["in_training_range"] = inside(command.velocity, ranges["training"])
     row["in_paper_range"] = inside(command.velocity, ranges["paper"])
-    stats: dict[str, Any] = dict.fromkeys(("falls", "tripped", "nonfinite_resets"))
+    stats: dict[str, Any] = dict.fromkeys(("falls", "tripped", "nonfinite_resets", "curve"))
     stats.update(tracking([], [], command.velocity, start_step=0))
     start = time.perf_counter()
     try:
@@ -224,6 +224,7 @@ def run_command(
     stats.update(falls=int(tally.fell.sum()), tripped=int(tally.tripped.sum()))
     stats.update(nonfinite_resets=int(tally.blown_up.sum()))
     stats.update(tracking(trace, walking, command.velocity, start_step=tally.warmup_steps))
+    stats["curve"] = curve(command.velocity, stats["yaw_rate_error_mean"])
     if tally.governed is not None:
         stats["governor"] = tally.governed.summary(~tally.stopped, command.velocity[0])
     wall = round(time.perf_counter() - start, 1)
@@ -254,6 +255,7 @@ def format_table(rows: Iterable[dict[str, Any]]) -> str:
         means = " ".join(f"{_number(row[f'{a}_mean'], 3):>7}" for a in AXES)
         note = f"  {row['nonfinite_resets']} robots' simulation non-finite" if row["nonfinite_resets"] else ""
         note += f"  {row['tripped']} tripped protection" if row["tripped"] else ""
+        note += "  walks a curve" if row.get("curve") else ""
         lines.append(f"{line} {errors} {means}{note}")
     return "\n".join(lines)
 

@@ -189,8 +189,11 @@ def summary_line(result: dict[str, Any]) -> str:
         f"tripped protection {stopped(result['tripped'], result['minutes_to_protection'])}, "
         f"fell {stopped(result['falls'], result['minutes_to_fall'])}, "
         f"hottest {result['hottest_motor']}, "
-        f"v_x {_number(result['vx_mean'])} m/s (error {_number(result['vx_error_mean'])})"
+        f"v_x {_number(result['vx_mean'])} m/s (error {_number(result['vx_error_mean'])}), "
+        f"yaw rate {_number(result['yaw_rate_mean'])} rad/s (error {_number(result['yaw_rate_error_mean'])})"
     )
+    if result.get("curve"):
+        line += " - walks a curve"
     if result.get("governor") is not None:
         from legged_thermal.eval.governed import summary_text
 

@@ -199,7 +199,8 @@ def run_condition(
     row: dict[str, Any] = {"condition": condition.name, "description": condition.description}
     settings = dataclasses.asdict(condition)
     row["settings"] = {k: v for k, v in settings.items() if k not in ("name", "description")}
-    keys = ("falls", "tripped", "nonfinite_resets", "vx_error_mean", "hottest_motor", "peak_temperature_C")
+    keys = ("falls", "tripped", "nonfinite_resets", "vx_error_mean", "yaw_rate_mean", "curve")
+    keys += ("hottest_motor", "peak_temperature_C")
     stats = dict.fromkeys(keys)
     start = time.perf_counter()
     try:
@@ -219,6 +220,7 @@ def run_condition(
     )
     if walked:
         stats.update(vx_error_mean=result["vx_error_mean"], hottest_motor=hottest)
+        stats.update(yaw_rate_mean=result["yaw_rate_mean"], curve=result["curve"])
         stats.update(peak_temperature_C=peaks[hottest])
     wall = round(time.perf_counter() - start, 1)
     return {**row, "num_envs": result["num_envs"], **stats, "error": None, "wall_s": wall}
@@ -230,20 +232,23 @@ def _falls(row: dict[str, Any]) -> str:
 
 
 def format_table(rows: Iterable[dict[str, Any]]) -> str:
-    """The rows as a text table: condition, falls, tracking error, hottest motor and its peak."""
-    lines = [f"{'condition':<14} {'falls':>6} {'vx error':>9} {'hottest':<9} {'peak C':>6}  description"]
+    """The rows as a text table: condition, falls, tracking error, mean yaw rate [rad/s], hottest motor and
+    its peak."""
+    header = f"{'condition':<14} {'falls':>6} {'vx error':>9} {'yaw rate':>8} {'hottest':<9} {'peak C':>6}"
+    lines = [f"{header}  description"]
     for row in rows:
         falls = _falls(row)
         if row["error"] is not None:
             lines.append(f"{row['condition']:<14} {falls:>6}  error: {row['error']}")
             continue
         error = "null" if row["vx_error_mean"] is None else f"{row['vx_error_mean']:.3f}"
+        yaw = "null" if row.get("yaw_rate_mean") is None else f"{row['yaw_rate_mean']:+.3f}"
         peak = "null" if row["peak_temperature_C"] is None else f"{row['peak_temperature_C']:.1f}"
         hottest = row["hottest_motor"] or "null"
         note = f"; {row['nonfinite_resets']} robots' simulation non-finite" if row["nonfinite_resets"] else ""
-        lines.append(
-            f"{row['condition']:<14} {falls:>6} {error:>9} {hottest:<9} {peak:>6}  {row['description']}{note}"
-        )
+        note += "; walks a curve" if row.get("curve") else ""
+        cells = f"{row['condition']:<14} {falls:>6} {error:>9} {yaw:>8} {hottest:<9} {peak:>6}"
+        lines.append(f"{cells}  {row['description']}{note}")
     return "\n".join(lines)
 
 

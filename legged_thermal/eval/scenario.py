@@ -19,7 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -30,6 +30,9 @@ if TYPE_CHECKING:
 
 WINDOW_STEPS = 50
 """Forward velocity is averaged over this many control steps (1 s, a few strides) for the tracking error."""
+CURVE_YAW_RATE = 0.05
+"""A straight command walked with a larger yaw-rate error [rad/s] is a curve: 0.05 rad/s at 1 m/s is a
+circle of 20 m radius."""
 POLICY_HELP = (
     "exported policy.pt (with the policy.json beside it), or a shipped policy's name (a1_baseline, "
     "a1_thermal); default: a1_thermal when shipped, else a1_baseline"
@@ -309,8 +312,10 @@ class Tally:
         """Hottest temperature of each motor while walking [C]."""
         self.steps, self.vx, self.height, self.pitch = zeros(), zeros(), zeros(), zeros()
         self.vx_abs_err, self.vx_abs_err_instant = zeros(), zeros()
+        self.yaw_rate, self.yaw_rate_abs_err = zeros(), zeros()
         self.tau_sq = zeros(len(env.sim.joint_names))
         self.vx_window = zeros(WINDOW_STEPS)
+        self.yaw_rate_window = zeros(WINDOW_STEPS)
         """Forward velocity of the last WINDOW_STEPS steps, a ring buffer [m/s]."""
         self.timeline = Timeline(self.num_steps, env.dt, dev)
         self.governed = None
@@ -364,6 +369,7 @@ class Tally:
             active.unsqueeze(1), torch.maximum(self.max_temperature, temperature), self.max_temperature
         )
         self.vx_window[:, step % WINDOW_STEPS] = env.sim.base_lin_vel_b[:, 0]
+        self.yaw_rate_window[:, step % WINDOW_STEPS] = env.sim.base_ang_vel_b[:, 2]
         if step >= max(self.warmup_steps, WINDOW_STEPS):
             self._accumulate(step, active & ~over)
         self.timeline.record(step, ~self.stopped, temperature)
@@ -382,6 +388,8 @@ class Tally:
         self.vx += m * vx
         self.vx_abs_err += m * torch.abs(vx_cmd - self.vx_window.mean(dim=1))
         self.vx_abs_err_instant += m * torch.abs(vx_cmd - vx)
+        self.yaw_rate += m * sim.base_ang_vel_b[:, 2].double()
+        self.yaw_rate_abs_err += m * torch.abs(self.scenario.command[2] - self.yaw_rate_window.mean(dim=1))
         self.tau_sq += m.unsqueeze(1) * sim.torque_rms.double() ** 2
         self.height += m * sim.base_height.double()
         self.pitch += m * torch.atan2(g[:, 0], -g[:, 2])
@@ -437,6 +445,14 @@ def lower_median(values: list[float | None]) -> float | None:
     return ranked[(len(ranked) - 1) // 2] if ranked else None
 
 
+def curve(command: Sequence[float], yaw_rate_error: float | None) -> bool | None:
+    """Whether a straight command (yaw rate 0) was walked as a curve: a yaw-rate error over
+    :data:`CURVE_YAW_RATE` [rad/s]; None for a turning command or without samples."""
+    if command[2] != 0.0 or yaw_rate_error is None:
+        return None
+    return yaw_rate_error > CURVE_YAW_RATE
+
+
 def summarise(tally: Tally) -> dict[str, Any]:
     """The result: times to protection, temperatures, tracking, torques and posture while walking.
 
@@ -446,7 +462,9 @@ def summarise(tally: Tally) -> dict[str, Any]:
     ``minutes_to_fall_per_env`` and ``falls`` (the same of the robots that fell), ``hottest_motor``,
     ``max_temperature_C`` per motor, ``vx_mean``, ``vx_error_mean`` [m/s] (mean |v_x^cmd - v_x| of the
     1 s moving average of v_x, so the velocity swing within a stride is not counted as error),
-    ``vx_error_instant_mean`` (the same of the raw v_x), ``torque_rms_Nm`` per joint,
+    ``vx_error_instant_mean`` (the same of the raw v_x), ``yaw_rate_command``, ``yaw_rate_mean`` and
+    ``yaw_rate_error_mean`` [rad/s] (the heading: the same moving average of the trunk's yaw rate),
+    ``curve`` (:func:`curve`: a straight command walked on a circle), ``torque_rms_Nm`` per joint,
     ``base_height_mean_m``, ``pitch_mean_rad`` (positive = nose down), ``samples`` (robot-steps behind the
     statistics over the walking time: 0 when no robot walked past the warm-up, and then those are null),
     ``nonfinite_resets`` (robots stopped because their simulation became non-finite and the env restarted
@@ -487,6 +505,10 @@ def summarise(tally: Tally) -> dict[str, Any]:
         "vx_mean": mean(tally.vx.sum(), 4),
         "vx_error_mean": mean(tally.vx_abs_err.sum(), 4),
         "vx_error_instant_mean": mean(tally.vx_abs_err_instant.sum(), 4),
+        "yaw_rate_command": scenario.command[2],
+        "yaw_rate_mean": mean(tally.yaw_rate.sum(), 4),
+        "yaw_rate_error_mean": mean(tally.yaw_rate_abs_err.sum(), 4),
+        "curve": curve(scenario.command, mean(tally.yaw_rate_abs_err.sum(), 4)),
         "torque_rms_Nm": {
             n: None if samples == 0 else round(math.sqrt(float(t) / samples), 3)
             for n, t in zip(names, tau_sq, strict=True)

@@ -50,6 +50,8 @@ ROW_KEYS = (
     "falls",
     "num_envs",
     "vx_mean",
+    "yaw_rate_mean",
+    "yaw_rate_error_mean",
     "vx_first_5min",
     "vx_last_5min",
     "hottest_motor",
