@@ -64,7 +64,8 @@ def env_steps(args: argparse.Namespace, env: Any, synchronize: Callable[[str], N
     ``env.step``."""
     import torch
 
-    from legged_thermal.learning.graph_rollout import WARMUP_STEPS, GraphStepEnv
+    from legged_thermal.learning.graph_capture import WARMUP_STEPS
+    from legged_thermal.learning.graph_rollout import GraphStepEnv
 
     generator = torch.Generator(device=env.device).manual_seed(args.seed)
     actions = torch.empty(env.num_envs, env.num_actions, device=env.device)
@@ -138,7 +139,7 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
     """One rollout and one update, eagerly twice and with graphs, from the same state: three envs of
     ``--check-envs`` built alike, runners seeded alike, the same random draws.
 
-    The rollout's first :data:`~legged_thermal.learning.graph_rollout.WARMUP_STEPS` steps run eagerly in
+    The rollout's first :data:`~legged_thermal.learning.graph_capture.WARMUP_STEPS` steps run eagerly in
     all three, the next is the graph runner's captured step, the rest are replays; the two eager rollouts'
     difference is the spread that the graph rollout's is judged by (:data:`CHECK_TOLERANCES`). The update
     runs on the eager rollout copied into the graph runner's storage.

@@ -82,3 +82,51 @@ def test_training_with_both_graphs_learns(tmp_path: Path) -> None:
     assert losses and all(math.isfinite(v) for v in losses.values()), losses
     assert all(torch.isfinite(p).all() for p in after)
     assert max(float((p - q).abs().max()) for p, q in zip(after, before, strict=True)) > 0
+
+
+def test_graph_capture_replays_a_toy_step_as_it_runs_eagerly() -> None:
+    """The graphs' life cycle on the card, with a toy step of two pieces and an eager kernel between them:
+    warm-up, one capture, replays, an eager step amid them, a capture again after invalidation with another
+    input shape. Every step's outputs are the eager math of its inputs (written in place between steps); the
+    replays hand out the capture's tensors, after the eager step too; a registered generator draws anew at
+    every replay."""
+    from legged_thermal.learning.graph_capture import WARMUP_STEPS, GraphCapture
+
+    generator = torch.Generator("cuda").manual_seed(0)
+    graphs = GraphCapture("cuda", generators=[generator])
+    inputs = {"x": torch.zeros(64, device="cuda")}
+    offset = torch.zeros((), device="cuda")
+
+    def body(piece: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        doubled = piece(lambda: inputs["x"].sin() * 2)
+        offset.add_(1.0)  # the host's work between the pieces, at every step
+        total, noise = piece(lambda: (doubled + offset, torch.rand(64, device="cuda", generator=generator)))
+        return doubled, total, noise
+
+    def check(outputs: tuple[torch.Tensor, ...]) -> None:
+        doubled, total, _ = outputs
+        torch.testing.assert_close(doubled, inputs["x"].sin() * 2)
+        torch.testing.assert_close(total, inputs["x"].sin() * 2 + offset)
+
+    steps = []
+    for step in range(WARMUP_STEPS + 4):
+        inputs["x"].copy_(torch.linspace(-3.0, 3.0, 64, device="cuda") * (step + 1))
+        run = graphs.eager if step == WARMUP_STEPS + 2 else graphs.run
+        steps.append(run(body))
+        check(steps[-1])
+        steps[-1] = tuple(t.clone() for t in steps[-1]), steps[-1]
+    assert graphs.captured() and len(graphs.graphs[None]) == 2
+    captured = steps[WARMUP_STEPS][1]
+    for step in (WARMUP_STEPS + 1, WARMUP_STEPS + 3):  # the replays, before and after the eager step
+        assert all(t is c for t, c in zip(steps[step][1], captured, strict=True))
+    assert all(t is not c for t, c in zip(steps[WARMUP_STEPS + 2][1], captured, strict=True))
+    noises = [values[2] for values, _ in steps[WARMUP_STEPS:]]
+    assert all(not torch.equal(a, b) for i, a in enumerate(noises) for b in noises[i + 1 :])
+
+    graphs.invalidate()
+    inputs["x"] = torch.rand(64, device="cuda")[:32] * 5  # another shape: a new capture
+    for _ in range(WARMUP_STEPS + 2):
+        inputs["x"].mul_(-1.0)
+        outputs = graphs.run(body)
+        check(outputs)
+    assert outputs[0].shape == (32,) and graphs.captured() and outputs[0] is not captured[0]

@@ -10,19 +10,21 @@ from __future__ import annotations
 import contextlib
 import io
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 import torch
 from learning_fakes import collect_rollout
+from test_graph_capture import CAPTURE, REPLAY, StandIns
 from test_graph_update import forbid_host_reads
 
 from legged_thermal.config import ConfigError, build
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import TASKS
-from legged_thermal.learning.graph_rollout import WARMUP_STEPS, GraphStepEnv
+from legged_thermal.learning.graph_capture import WARMUP_STEPS
+from legged_thermal.learning.graph_rollout import GraphStepEnv
 from legged_thermal.learning.graph_state import StateCarry, host_changes
 from legged_thermal.learning.runner import ResumableRunner, make_runner
 
@@ -65,76 +67,18 @@ def make(tmp_path: Path | None, *, graph: bool, overrides: tuple[str, ...] = ())
     return runner
 
 
-class StandIns:
-    """The CUDA control flow of a :class:`GraphStepEnv` on the CPU: its warm-up runs the step eagerly, its
-    "capture" returns a graph whose replay runs the captured Python again; every call is listed.
+def rollout_stand_ins(step: GraphStepEnv, monkeypatch: pytest.MonkeyPatch) -> StandIns:
+    """The CUDA control flow of a :class:`GraphStepEnv` on the CPU, through the stand-ins for its graphs'
+    side stream and captures (a replay runs the captured Python again into the capture's tensors); every
+    warm-up, capture, replay and eager step is listed.
 
     A real replay reads the tensors the capture saw: before each replay, every tensor of the env's objects
-    must be the one it was when the graph was captured (but the outputs in ``env.extras``). It writes the
-    tensors the capture made and runs no Python: a stand-in replay copies the step's outputs into the
-    captured step's and leaves ``GraphStepEnv.outputs`` as it found it."""
+    must be the one it was when the graph was captured (but the outputs in ``env.extras``)."""
 
-    def __init__(self, step: GraphStepEnv, monkeypatch: pytest.MonkeyPatch) -> None:
-        self.calls: list[str] = []
-        eager = step._eager
+    def identities() -> dict[str, int]:
+        return {k: v for k, v in step.carry.identities().items() if not k.startswith("A1ThermalEnv.extras")}
 
-        def identities() -> dict[str, int]:
-            return {
-                k: v for k, v in step.carry.identities().items() if not k.startswith("A1ThermalEnv.extras")
-            }
-
-        class Replay:
-            def __init__(self, fn: Callable[[], None]) -> None:
-                self.fn = fn
-                self.seen: dict[str, int] | None = None
-                self.made: Any = None
-
-            def replay(inner) -> None:
-                self.calls.append("replay")
-                first = inner.seen is None  # the replay right after the capture: what the capture saw
-                if first:
-                    inner.seen = identities()
-                now = identities()
-                assert now == inner.seen, [k for k in inner.seen if now.get(k) != inner.seen[k]]
-                before = step.outputs
-                inner.fn()
-                if step.outputs is not before:  # graph B: its outputs are the captured step's tensors
-                    if first:
-                        inner.made = step.outputs
-                    else:
-                        copy_into(inner.made, step.outputs)
-                        step.outputs = before
-
-        def eager_step(*, hoisted: bool) -> None:
-            if not hoisted:
-                self.calls.append("eager")
-            eager(hoisted=hoisted)
-
-        monkeypatch.setattr(step, "use_graphs", True)
-        monkeypatch.setattr(step, "_eager", eager_step)
-        monkeypatch.setattr(step, "_warm_up", lambda: self.calls.append("warm-up") or eager(hoisted=True))
-        monkeypatch.setattr(step, "_new_graph", lambda fn: self.calls.append("capture") or Replay(fn))
-
-    def take(self) -> list[str]:
-        calls, self.calls = self.calls, []
-        return calls
-
-
-def copy_into(made: Any, new: Any) -> None:
-    """Copy the tensors of ``new`` into those of ``made`` (tuples, dicts and TensorDicts of tensors)."""
-    if isinstance(made, torch.Tensor):
-        made.copy_(new)
-    elif isinstance(made, tuple | list):
-        for a, b in zip(made, new, strict=True):
-            copy_into(a, b)
-    elif hasattr(made, "keys"):  # dicts and TensorDicts
-        for key in made.keys():  # noqa: SIM118 (TensorDict)
-            copy_into(made[key], new[key])
-
-
-CAPTURE = ["capture", "replay", "capture", "replay"]
-"""A captured step: graph A captured and replayed, then graph B."""
-REPLAY = ["replay", "replay"]
+    return StandIns(step.graphs, monkeypatch, seen=identities)
 
 
 def learn(runner: ResumableRunner, iterations: int, seed: int = 5) -> list[dict[str, float]]:
@@ -172,7 +116,7 @@ def test_the_graph_rollout_matches_the_eager_rollout(
     curricula): the same storage, weights and logged scalars as rsl-rl's eager loop. Through the stand-ins:
     three warm-up steps, one captured step, replays but for the steps with an interval term due."""
     eager, graph = make(tmp_path / "eager", graph=False), make(tmp_path / "graph", graph=True)
-    stand_ins = StandIns(graph.env, monkeypatch) if flow != "cpu" else None
+    stand_ins = rollout_stand_ins(graph.env, monkeypatch) if flow != "cpu" else None
     expected, logged = learn(eager, 2), learn(graph, 2)
     assert_same_training(eager, graph)
     assert [list(s) for s in logged] == [list(s) for s in expected]
@@ -207,7 +151,7 @@ def test_the_graphs_replay_across_a_load_and_capture_again_when_a_tensor_changes
     shape captures again."""
     runner = make(tmp_path, graph=True, overrides=("train.policy.actor_obs_normalization=true",))
     env = runner.env
-    stand_ins = StandIns(env, monkeypatch)
+    stand_ins = rollout_stand_ins(env, monkeypatch)
     captured = ["warm-up"] * WARMUP_STEPS + CAPTURE
     learn(runner, 1)
     assert [c for c in stand_ins.take() if c != "eager"][: len(captured)] == captured
@@ -217,7 +161,7 @@ def test_the_graphs_replay_across_a_load_and_capture_again_when_a_tensor_changes
     assert "capture" not in stand_ins.take()
     env.env.foot_air_time = torch.zeros(env.num_envs, 5)  # another shape: the graphs cannot read it in place
     env.put_back_replaced_tensors()
-    assert env.graphs is None and env.warmup_left == WARMUP_STEPS
+    assert not env.graphs.captured() and env.graphs.warmup_left() == WARMUP_STEPS
 
 
 def test_a_rollout_reads_nothing_to_the_host_but_its_nan_flag(
@@ -251,10 +195,11 @@ def test_a_captured_step_that_changes_host_state_fails_naming_it(monkeypatch: py
     """A reset-mode payload edits the solver's model, which the host hands over at the next step: its flag
     would be set by the capture only, never by a replay."""
     runner = make(None, graph=True, overrides=('randomisation.payload_mass.mode="reset"',))
-    StandIns(runner.env, monkeypatch)
+    rollout_stand_ins(runner.env, monkeypatch)
     message = r"A1Sim._model_changes: 0 -> \d+.*env.graph_step=false"
     with pytest.raises(RuntimeError, match=message):
         collect_rollout(runner.alg, runner.env, STEPS)
+    assert not runner.env.graphs.captured()  # the failed capture left no graphs
 
 
 def test_the_state_carry_keeps_each_tensor_in_place() -> None:

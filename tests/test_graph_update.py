@@ -14,10 +14,12 @@ from collections.abc import Iterator
 import pytest
 import torch
 from learning_fakes import collect_rollout, small_cfg
+from test_graph_capture import StandIns
 from test_symmetry import FakeA1Env
 
 from legged_thermal.config import ConfigError, build
 from legged_thermal.learning.config import HIOConfig, PolicyConfig, PPOConfig, SymmetryConfig, TrainConfig
+from legged_thermal.learning.graph_capture import WARMUP_STEPS
 from legged_thermal.learning.graph_update import GraphUpdateHIOPPO
 from legged_thermal.learning.ppo import HIOPPO
 from legged_thermal.learning.rsl_cfg import make_train_cfg, observation_layout
@@ -249,22 +251,10 @@ def test_the_graphs_are_captured_once_and_again_after_a_load(monkeypatch: pytest
     normaliser's replaced buffers put back; a checkpoint loaded into the optimisers captures again."""
     policy = PolicyConfig(actor_obs_normalization=True, critic_obs_normalization=True)
     (eager, eager_env), (alg, env) = (make_alg(policy=policy, graph=graph) for graph in (False, True))
-    calls: list[str] = []
-
-    class Replay:
-        def __init__(self, index: torch.Tensor) -> None:
-            self.index = index
-
-        def replay(self) -> None:
-            calls.append("replay")
-            alg.mini_batch_step(self.index)
-
-    monkeypatch.setattr(alg, "use_graphs", True)
-    monkeypatch.setattr(alg, "_warm_up", lambda index: calls.append("warm-up") or alg.mini_batch_step(index))
-    monkeypatch.setattr(alg, "_capture", lambda index: calls.append("capture") or Replay(index))
+    stand_ins = StandIns(alg.graphs, monkeypatch)
     train_twice(eager, eager_env)
     train_twice(alg, env)
-    assert calls == ["warm-up"] * 3 + ["capture"] + ["replay"] * (17 + 20)
+    assert stand_ins.take() == ["warm-up"] * WARMUP_STEPS + ["capture"] + ["replay"] * (17 + 20)
     assert_same_training_state(eager, alg, **TOLERANCES[torch.float32])
     modules = {id(alg.actor): alg.actor, id(alg.critic): alg.critic}
     assert len(alg.buffers.pinned) == 8  # the normalisers' mean, var, std and count
@@ -274,9 +264,9 @@ def test_the_graphs_are_captured_once_and_again_after_a_load(monkeypatch: pytest
     torch.save(alg.save(), buffer)
     buffer.seek(0)
     alg.load(torch.load(buffer, weights_only=False), None, strict=True)
-    calls.clear()
+    stand_ins.take()
     train_twice(alg, env)
-    assert calls == ["warm-up"] * 3 + ["capture"] + ["replay"] * (17 + 20)
+    assert stand_ins.take() == ["warm-up"] * WARMUP_STEPS + ["capture"] + ["replay"] * (17 + 20)
 
 
 def test_bad_combinations_are_clear_errors() -> None:

@@ -37,8 +37,10 @@ generators, registered with the graphs. The outputs handed out are copies (a rep
 own), so that they stay valid as an eager env's do: the policy's storage reads the observations it acted on
 after the step, and the logger keeps each step's ``log``.
 
-On CUDA the first :data:`WARMUP_STEPS` steps run eagerly on a side stream (real steps), the next is
-captured (and replayed), every later one replayed; a moved or reshaped env tensor captures again. Every
+The graphs' life cycle is :class:`~legged_thermal.learning.graph_capture.GraphCapture`'s: on CUDA the first
+:data:`~legged_thermal.learning.graph_capture.WARMUP_STEPS` steps run eagerly on a side stream (real steps),
+the next is captured (and replayed), every later one replayed, and a step replayed hands out graph B's
+outputs, never those of an eager step before it; a reshaped env tensor captures again. Every
 ``rollout_steps`` steps (the runner's rollout) the env waits for the device once: it reads its NaN flag
 (in place of rsl-rl's per-step check, three host reads a step) or synchronises, so that rsl-rl's collection
 time is the rollout's. On the CPU the same steps run eagerly: the tests check that they give the eager
@@ -55,10 +57,9 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from legged_thermal.learning.graph_capture import GraphCapture, Piece
 from legged_thermal.learning.graph_state import StateCarry, host_changes, state_objects, warp_on_torch_stream
 
-WARMUP_STEPS = 3
-"""Steps run eagerly (on a side stream) before the capture: lazy buffers, kernels and workspaces settle."""
 ENV_PIECES = ("apply_actions", "read_physics", "advance_clocks", "finish_step", "randomisation", "sim")
 """What :class:`GraphStepEnv` needs of the env (:class:`~legged_thermal.envs.a1_thermal.A1ThermalEnv`'s)."""
 
@@ -98,27 +99,17 @@ class GraphStepEnv(VecEnv):
         self.rollout_steps = rollout_steps
         self.check_nan = check_nan
         self.device = _device(env.device)
-        self.use_graphs = self.device.type == "cuda"
-        """Capture and replay (CUDA); on the CPU every step runs eagerly."""
         self.carry = StateCarry(state_objects(env))
-        self.generators = [
+        generators = [
             g for g in vars(env).values() if isinstance(g, torch.Generator) and g.device.type == "cuda"
         ]
+        self.graphs = GraphCapture(self.device, generators=generators, warp=True)
+        """Graphs A and B of the step (on the CPU every step runs eagerly)."""
         self.actions = torch.zeros(env.num_envs, env.num_actions, device=self.device)
         """The actions graph A reads (each step's are copied in)."""
         self.nan = torch.zeros((), dtype=torch.bool, device=self.device)
         """Whether an observation or reward was NaN since the last rollout's end."""
-        self.outputs: StepOutputs | None = None
-        """This step's outputs: an eager step's, or graph B's (overwritten by every replay)."""
-        self.graph_outputs: StepOutputs | None = None
-        """Graph B's outputs: a replay writes them, and an eager step amid the replays must not stand in
-        for them."""
         self.steps_taken = 0
-        self.graphs: tuple[Any, Any] | None = None
-        self.warmup_left = WARMUP_STEPS
-        self.keep: list[Any] = []
-        """Warp's handles of the captures (they keep its kernels loaded)."""
-        self.stream = torch.cuda.Stream(self.device) if self.use_graphs else None
 
     def __getattr__(self, name: str) -> Any:
         if name == "env":  # not set yet (copying, unpickling): no recursion
@@ -146,24 +137,12 @@ class GraphStepEnv(VecEnv):
         with warp_on_torch_stream(self.device):
             try:
                 if env.randomisation.interval_due():
-                    self._eager(hoisted=False)
-                elif not self.use_graphs:
-                    self._eager(hoisted=True)
-                elif self.graphs is None and self.warmup_left > 0:
-                    self.warmup_left -= 1
-                    self._warm_up()
-                elif self.graphs is None:
-                    self._capture()
+                    outputs = self.graphs.eager(self._step_in_env_order)
                 else:
-                    graph_a, graph_b = self.graphs
-                    self._host()
-                    graph_a.replay()
-                    self._physics()
-                    graph_b.replay()
-                    self.outputs = self.graph_outputs
+                    outputs = self.graphs.run(self._graphed_step)
             finally:
                 env.randomisation.unstage()
-        outputs = self._copy_outputs()
+        outputs = self._copy_outputs(outputs)
         self.steps_taken += 1
         if self.rollout_steps is not None and self.steps_taken % self.rollout_steps == 0:
             self._wait_for_device()
@@ -172,15 +151,8 @@ class GraphStepEnv(VecEnv):
     def put_back_replaced_tensors(self) -> None:
         """Put back the env tensors that outside code replaced since the last step, and drop the graphs if
         one could not be put back (another shape)."""
-        if self.carry.carry(strict=False) and self.graphs is not None:
-            self.drop_graphs()
-
-    def drop_graphs(self) -> None:
-        """Forget the graphs: the next steps warm up and capture again."""
-        self.graphs = None
-        self.graph_outputs = None
-        self.warmup_left = WARMUP_STEPS
-        self.keep.clear()
+        if self.carry.carry(strict=False) and self.graphs.captured():
+            self.graphs.invalidate()
 
     # ------------------------------------------------------------------------------------------ pieces
 
@@ -198,37 +170,61 @@ class GraphStepEnv(VecEnv):
     def _physics(self) -> None:
         self.env.sim.step(self.env.joint_targets)
 
-    def _part_b(self, between: Callable[[], None] | None = None) -> None:
+    def _part_b(self, between: Callable[[], None] | None = None) -> StepOutputs:
         """Graph B: the rest of the env's step and the NaN flag; ``between`` runs after the thermal step."""
         env = self.env
         physics = env.read_physics()
         if between is not None:
             between()
-        self.outputs = env.finish_step(physics)
-        obs, rewards = self.outputs[:2]
+        outputs = env.finish_step(physics)
+        obs, rewards = outputs[:2]
         if self.check_nan:
             self.nan |= torch.stack(
                 [*(torch.isnan(t).any() for t in obs.values()), torch.isnan(rewards).any()]
             ).any()
         self.carry.carry()
+        return outputs
 
-    def _eager(self, *, hoisted: bool) -> None:
-        """A step run eagerly: the host's part first (as replays run it), or in the env's own order (when an
-        interval term is due, its effects must follow the thermal step as in ``env.step``)."""
-        if hoisted:
-            self._host()
-        self._part_a()
+    def _graphed_step(self, piece: Piece) -> StepOutputs:
+        """The step as the graphs run it (eagerly on the CPU): the host's part, graph A, the simulator,
+        graph B."""
+        if self.graphs.capturing:
+            self.carry.track()  # tensors the warm-up steps added (lazily made buffers, new dict entries)
+        self._host()
+        self._host_unchanged(piece, self._part_a)
         self._physics()
-        self._part_b(None if hoisted else self._host)
+        return self._host_unchanged(piece, self._part_b)
 
-    def _copy_outputs(self) -> StepOutputs:
+    def _step_in_env_order(self, piece: Piece) -> StepOutputs:
+        """The step in the env's own order, run eagerly when an interval term is due: its effects (the
+        host's part) must follow the thermal step as in ``env.step``."""
+        piece(self._part_a)
+        self._physics()
+        return piece(lambda: self._part_b(self._host))
+
+    def _host_unchanged(self, piece: Piece, fn: Callable[[], Any]) -> Any:
+        """``piece(fn)``; at the capture, raises if that changed host state (its replays would not)."""
+        if not self.graphs.capturing:
+            return piece(fn)
+        before = self.carry.host_state()
+        outputs = piece(fn)
+        changes = host_changes(before, self.carry.host_state())
+        if changes:
+            raise RuntimeError(
+                "env.graph_step: the captured step changes host state, which its replays would not: "
+                f"{'; '.join(changes)}. Run the randomisation term behind it at startup or on an interval, "
+                "or set env.graph_step=false."
+            )
+        return outputs
+
+    def _copy_outputs(self, outputs: StepOutputs) -> StepOutputs:
         """Copies of this step's outputs (the next replay overwrites the graph's), the ``log`` entries as
         0-d views of one stacked tensor.
 
         Raises:
             ValueError: A ``log`` entry that is not one number on the env's device.
         """
-        obs, rewards, dones, extras = self.outputs
+        obs, rewards, dones, extras = outputs
         log = extras.get("log", {})
         for key, value in log.items():
             if not isinstance(value, torch.Tensor) or value.device != self.device or value.numel() != 1:
@@ -249,51 +245,5 @@ class GraphStepEnv(VecEnv):
                     "The environment returned NaN in an observation or reward during the rollout (a bug in "
                     "its step() or reset())."
                 )
-        elif self.use_graphs:
+        elif self.graphs.enabled:
             torch.cuda.synchronize(self.device)
-
-    # ------------------------------------------------------------------------------------------ graphs
-
-    def _warm_up(self) -> None:
-        """A step run eagerly on the side stream, before the capture (a real step)."""
-        current = torch.cuda.current_stream(self.device)
-        self.stream.wait_stream(current)
-        with torch.cuda.stream(self.stream), warp_on_torch_stream(self.device):
-            self._eager(hoisted=True)
-        current.wait_stream(self.stream)
-
-    def _capture(self) -> None:
-        """Capture both graphs in a real step (each replayed once right after its capture)."""
-        self.carry.track()  # tensors the warm-up steps added (lazily made buffers, new dict entries)
-        self._host()
-        graph_a = self._graph(self._part_a)
-        self._physics()
-        graph_b = self._graph(self._part_b)
-        self.graphs, self.graph_outputs = (graph_a, graph_b), self.outputs
-
-    def _graph(self, fn: Callable[[], None]) -> Any:
-        """``fn`` captured and replayed once; raises if that changed host state (a replay would not)."""
-        before = self.carry.host_state()
-        graph = self._new_graph(fn)
-        graph.replay()
-        changes = host_changes(before, self.carry.host_state())
-        if changes:
-            self.drop_graphs()
-            raise RuntimeError(
-                "env.graph_step: the captured step changes host state, which its replays would not: "
-                f"{'; '.join(changes)}. Run the randomisation term behind it at startup or on an interval, "
-                "or set env.graph_step=false."
-            )
-        return graph
-
-    def _new_graph(self, fn: Callable[[], None]) -> torch.cuda.CUDAGraph:
-        """Record ``fn`` as a CUDA graph (capturing runs nothing on the device: replay it)."""
-        graph = torch.cuda.CUDAGraph()
-        for generator in self.generators:
-            graph.register_generator_state(generator)
-        with (
-            torch.cuda.graph(graph, stream=self.stream),
-            warp_on_torch_stream(self.device, capturing=True, keep=self.keep),
-        ):
-            fn()
-        return graph

@@ -21,10 +21,12 @@ moved onto the device:
 - the actor is not sampled in each mini-batch, so the update consumes no random numbers: the same math,
   another random stream for the next rollout.
 
-On CUDA the first :data:`WARMUP_STEPS` mini-batches run eagerly on a side stream (real steps, not thrown
-away), then one graph per mini-batch size is captured and replayed; it is captured again when a tensor it
-reads has moved (a checkpoint loaded into the optimisers). On the CPU the same step runs eagerly: that is
-what the tests check (same result as the eager update, no host read).
+The graphs' life cycle is :class:`~legged_thermal.learning.graph_capture.GraphCapture`'s: on CUDA the first
+:data:`~legged_thermal.learning.graph_capture.WARMUP_STEPS` mini-batches of each mini-batch size run eagerly
+on a side stream (real steps, not thrown away), then one graph per size is captured and replayed; they are
+captured again when a tensor they read has moved (a checkpoint loaded into the optimisers) or the rollout's
+shapes changed. On the CPU the same step runs eagerly: that is what the tests check (same result as the eager
+update, no host read).
 
 Why ``torch.cuda.CUDAGraph`` and not ``torch.compile(mode="reduce-overhead")``: the step mutates two
 optimisers, builds TensorDicts and ``torch.distributions`` objects and calls the mirror function; under
@@ -37,7 +39,6 @@ capture is an error), costs no compilation, and its CPU path is the captured cod
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import torch
@@ -45,6 +46,7 @@ from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
+from legged_thermal.learning.graph_capture import GraphCapture, Piece
 from legged_thermal.learning.graph_optim import graph_ready_optimizer
 from legged_thermal.learning.graph_state import ModuleBuffers
 from legged_thermal.learning.models import HIO_CODE_KEY, HIOActor
@@ -59,9 +61,6 @@ from legged_thermal.learning.rsl_mirror import (
     update_normalizers,
 )
 
-WARMUP_STEPS = 3
-"""Mini-batches run eagerly (on a side stream) before a graph is captured, as PyTorch's whole-network
-capture example does: lazy optimiser state, cuBLAS workspaces and the allocator settle."""
 HIO_LOSS_NAMES = ("hio_vel_mse", "hio_swap", "hio_vel_error")
 """The encoder step's losses summed with PPO's (``vel_mse``, ``swap``, ``vel_error`` of
 :meth:`~legged_thermal.learning.hio.HIOEncoder.update`)."""
@@ -126,8 +125,6 @@ class GraphUpdateHIOPPO(HIOPPO):
         if self.rnd is not None:
             raise ValueError("train.ppo.graph_update does not support RND (rnd_cfg); set it to false.")
         device = torch.device(self.device)
-        self.use_graphs = device.type == "cuda"
-        """Capture and replay (CUDA); on the CPU every step runs eagerly."""
         self.lr_on_device = torch.zeros((), device=device)
         """PPO's adaptive learning rate, read by its optimiser."""
         self.encoder_lr_on_device = torch.zeros((), device=device)
@@ -147,13 +144,12 @@ class GraphUpdateHIOPPO(HIOPPO):
         inference mode."""
         self.indices: dict[int, torch.Tensor] = {}
         """Per mini-batch size: the static buffer of the mini-batch's sample indices."""
-        self.graphs: dict[int, torch.cuda.CUDAGraph] = {}
-        self.warmup_left: dict[int, int] = {}
+        self.graphs = GraphCapture(device)
+        """Per mini-batch size, the graph of one mini-batch step (on the CPU every step runs eagerly)."""
         self.signature: tuple[int, ...] = ()
         """Addresses of the parameters, buffers and optimiser states when the graphs were captured."""
         self.buffers = ModuleBuffers((self._raw_actor, self._raw_critic))
         """The modules' buffers as the graphs read them (the normaliser replaces its ``_std``)."""
-        self.stream = torch.cuda.Stream(device) if self.use_graphs else None
 
     def update(self) -> dict[str, float]:
         """The whole update: ``num_learning_epochs`` passes over ``num_mini_batches`` mini-batches, the
@@ -161,8 +157,8 @@ class GraphUpdateHIOPPO(HIOPPO):
         ``hio_vel_mse``, ``hio_swap``, ``hio_vel_error_mps``, ``hio_drift_kl``)."""
         storage = self.storage
         self._bind_sources()
-        if self.graphs and self._signature() != self.signature:  # e.g. a checkpoint loaded: capture again
-            self._drop_graphs()
+        if self.graphs.captured() and self._signature() != self.signature:  # e.g. a checkpoint loaded
+            self.graphs.invalidate()
         self.lr_on_device.fill_(self.learning_rate)
         self.sums.zero_()
         index = None
@@ -218,37 +214,16 @@ class GraphUpdateHIOPPO(HIOPPO):
         return load_iteration
 
     def _run_mini_batch(self, index: torch.Tensor) -> None:
-        """One mini-batch: eagerly on the CPU; on CUDA warm-up steps, then capture once, then replays."""
-        if not self.use_graphs:
-            self.mini_batch_step(index)
-            return
-        size = index.shape[0]
-        graph = self.graphs.get(size)
-        if graph is None and self.warmup_left.setdefault(size, WARMUP_STEPS) > 0:
-            self.warmup_left[size] -= 1
-            self._warm_up(index)
-            return
-        if graph is None:
-            graph = self.graphs[size] = self._capture(index)
-            self.signature = self._signature()
-            self.buffers.pin()
-        graph.replay()
+        """One mini-batch reading the static ``index``: eagerly on the CPU; on CUDA warm-up steps, then a
+        capture per mini-batch size, then replays."""
 
-    def _warm_up(self, index: torch.Tensor) -> None:
-        """One mini-batch run eagerly on the side stream, before the capture (a real step)."""
-        current = torch.cuda.current_stream(self.stream.device)
-        self.stream.wait_stream(current)
-        with torch.cuda.stream(self.stream), warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=".*capturable=True.*")  # uncaptured on purpose
-            self.mini_batch_step(index)
-        current.wait_stream(self.stream)
+        def step(piece: Piece) -> None:
+            piece(lambda: self.mini_batch_step(index))
+            if self.graphs.capturing:  # what the graph reads, to capture again when it moves
+                self.signature = self._signature()
+                self.buffers.pin()
 
-    def _capture(self, index: torch.Tensor) -> torch.cuda.CUDAGraph:
-        """Record one mini-batch step reading the static ``index``; capturing runs nothing: replay it."""
-        graph = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(graph):
-            self.mini_batch_step(index)
-        return graph
+        self.graphs.run(step, key=index.shape[0])
 
     def _gather(self, index: torch.Tensor) -> tuple[TensorDict, dict[str, torch.Tensor]]:
         """The mini-batch ``index`` of :attr:`sources`: its observations and every source by name."""
@@ -265,14 +240,9 @@ class GraphUpdateHIOPPO(HIOPPO):
             if static is None or static.shape != tensor.shape or static.dtype != tensor.dtype:
                 # an inference-mode tensor (made during the rollout) cannot be copied into later
                 self.sources[name] = tensor.clone() if tensor.is_inference() else tensor
-                self._drop_graphs()
+                self.graphs.invalidate()
             elif static.data_ptr() != tensor.data_ptr():
                 static.copy_(tensor)
-
-    def _drop_graphs(self) -> None:
-        """Forget the captured graphs: the next mini-batches warm up and capture again."""
-        self.graphs.clear()
-        self.warmup_left.clear()
 
     def _signature(self) -> tuple[int, ...]:
         """Addresses of what a graph reads besides :attr:`sources`: parameters, buffers, optimiser states."""
