@@ -3,17 +3,71 @@
 from __future__ import annotations
 
 import re
+import subprocess
+from pathlib import Path
+
+import pytest
 
 from legged_thermal.provenance import git_commit, run_info
+
+
+def git(repo: Path, *args: str) -> str:
+    """What ``git -C repo ARGS`` prints, stripped."""
+    return subprocess.run(
+        ["git", "-C", str(repo), *args], capture_output=True, text=True, check=True
+    ).stdout.strip()
 
 
 def test_git_commit_prefers_the_commit_given_for_a_copied_tree(monkeypatch) -> None:
     monkeypatch.setenv("LEGGED_THERMAL_GIT_COMMIT", "abc1234")
     assert git_commit() == "abc1234"
     assert run_info("cpu", 3)["git_commit"] == "abc1234"
-    monkeypatch.delenv("LEGGED_THERMAL_GIT_COMMIT")
-    commit = git_commit()
-    assert commit == "unknown" or re.fullmatch(r"[0-9a-f]{40}(-dirty)?", commit), commit
+
+
+def test_this_checkout_records_its_head_commit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Inside this tree's git checkout the commit is HEAD's, ``-dirty`` or not, never ``unknown``."""
+    from legged_thermal import provenance
+
+    if not (provenance.REPO_ROOT / ".git").exists():
+        pytest.skip("a copy of the tree without .git (see the test of such a copy below)")
+    monkeypatch.delenv("LEGGED_THERMAL_GIT_COMMIT", raising=False)
+    provenance._checkout_commit.cache_clear()
+    try:
+        commit = git_commit()
+    finally:
+        provenance._checkout_commit.cache_clear()
+    head = git(provenance.REPO_ROOT, "rev-parse", "HEAD")
+    assert re.fullmatch(r"[0-9a-f]{40}", head) and re.fullmatch(rf"{head}(-dirty)?", commit), commit
+
+
+def test_a_checkout_records_head_and_dirty_only_for_changed_tracked_files(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """A new repository of one committed file: HEAD's hash; a new untracked file changes nothing; a change
+    to the committed file adds ``-dirty``."""
+    from legged_thermal import provenance
+
+    tracked = tmp_path / "tracked.txt"
+    tracked.write_text("first\n")
+    git(tmp_path, "init", "-q")
+    git(tmp_path, "add", tracked.name)
+    git(tmp_path, "-c", "user.name=test", "-c", "user.email=test@example.com", "commit", "-q", "-m", "one")
+    head = git(tmp_path, "rev-parse", "HEAD")
+    monkeypatch.setattr(provenance, "REPO_ROOT", tmp_path)
+    monkeypatch.delenv("LEGGED_THERMAL_GIT_COMMIT", raising=False)
+
+    def commit() -> str:
+        provenance._checkout_commit.cache_clear()
+        return git_commit()
+
+    try:
+        assert commit() == head
+        (tmp_path / "untracked.txt").write_text("new\n")
+        assert commit() == head
+        tracked.write_text("changed\n")
+        assert commit() == f"{head}-dirty"
+    finally:
+        provenance._checkout_commit.cache_clear()
 
 
 def test_git_is_asked_once_per_process(monkeypatch) -> None:
