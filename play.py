@@ -16,6 +16,7 @@ import math
 import sys
 
 from legged_thermal.cli import (
+    POLICY_HELP,
     ArgumentParser,
     add_governor_arguments,
     device_name,
@@ -26,8 +27,8 @@ from legged_thermal.cli import (
     run_main,
 )
 from legged_thermal.envs.tasks import TASKS
-from legged_thermal.eval.scenario import POLICY_HELP, TERRAINS
 from legged_thermal.progress import add_quiet_argument
+from legged_thermal.scenario.config import TERRAINS
 from legged_thermal.sim import BACKENDS
 
 

@@ -19,7 +19,9 @@ Observation groups:
 - ``critic`` (N, 63): o_t, the privileged base linear velocity (3) and external force (3).
 
 o_t = command (3), base angular velocity (3), projected gravity (3), joint positions relative to the
-default pose (12), joint velocities (12), reported motor temperatures (12), previous action (12).
+default pose (12), joint velocities (12), reported motor temperatures (12), previous action (12): the
+blocks of :data:`~legged_thermal.sim.observation.OBSERVATION_TABLE`, read by
+:data:`~legged_thermal.envs.observations.SIM_READERS`.
 """
 
 from __future__ import annotations
@@ -32,27 +34,14 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from legged_thermal.envs.config import TaskConfig, ThermalEnvConfig
+from legged_thermal.envs.observations import FrameBuilder
 from legged_thermal.envs.randomisation import RandomisationManager
 from legged_thermal.masks import assign_rows, masked_mean
 from legged_thermal.rewards import RewardManager, StepData
 from legged_thermal.sim import make_sim
+from legged_thermal.sim.observation import FirstOrderLag, quantise
 from legged_thermal.sim.rotations import quat_rotate_inverse
-from legged_thermal.thermal import ThermalNetwork, load_thermal_params
-
-JOINT_GROUPS = ("joint_pos", "joint_vel", "motor_temperature", "last_action")
-"""The blocks of o_t with one entry per joint."""
-BLOCK_AXES = {"command": ("vx", "vy", "yaw_rate")}
-"""Entry names of the 3-entry blocks that are not x, y, z."""
-
-
-def frame_layout(joint_names: list[str]) -> list[tuple[str, int]]:
-    """(name, size) of each block of o_t in order, e.g. ``("joint_pos", 12)``."""
-    return [
-        ("command", 3),
-        ("base_ang_vel", 3),
-        ("projected_gravity", 3),
-        *[(group, len(joint_names)) for group in JOINT_GROUPS],
-    ]
+from legged_thermal.thermal import ThermalNetwork
 
 
 def make_thermal_network(
@@ -60,10 +49,7 @@ def make_thermal_network(
 ) -> ThermalNetwork:
     """The thermal network of a task's ``env.thermal`` (its parameter file and Joule coefficient), stepped
     every ``dt`` [s]; also the emulated robot's (:mod:`legged_thermal.deploy.emulated_robot`)."""
-    params = load_thermal_params(cfg.params_file or None)
-    if cfg.joule_coeff > 0.0:
-        params = params.replace(joule_coeff=cfg.joule_coeff)
-    return ThermalNetwork(params, num_envs, device, dt=dt, cbf=cfg.barrier)
+    return ThermalNetwork(cfg.load_params(), num_envs, device, dt=dt, cbf=cfg.barrier)
 
 
 class A1ThermalEnv(VecEnv):
@@ -86,10 +72,6 @@ class A1ThermalEnv(VecEnv):
         self.sim = make_sim(backend, cfg.sim, self.num_envs, device, seed=cfg.seed)
         self.num_joints = len(self.sim.joint_names)
         self.num_actions = self.num_joints
-        self.frame_blocks = frame_layout(self.sim.joint_names)
-        """(name, size) of each block of o_t."""
-        self.frame_dim = sum(size for _, size in self.frame_blocks)
-        """Entries of o_t (57 for the A1)."""
         self.device = self.sim.device
         self.dt = cfg.sim.control_dt
         self.max_episode_length = math.ceil(env_cfg.episode_length_s / self.dt)
@@ -109,6 +91,12 @@ class A1ThermalEnv(VecEnv):
         self.all_envs = torch.ones(n, dtype=torch.bool, device=dev)
         """(N,) bool mask selecting every env."""
         self.default_joint_pos = self.sim.default_joint_pos.to(dev)
+        self.frame_builder = FrameBuilder(env_cfg.observations, self.default_joint_pos, dev)
+        """o_t from :data:`~legged_thermal.sim.observation.OBSERVATION_TABLE`."""
+        self.frame_dim = self.frame_builder.frame_dim
+        """Entries of o_t (57 for the A1)."""
+        self.temperature_sensor = FirstOrderLag(env_cfg.observations.temperature_lag_s, self.dt)
+        """The lag of the robots' temperature reading."""
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.common_step_counter = 0
         """Control steps taken by every env since the start of training (drives the curriculum)."""
@@ -135,8 +123,6 @@ class A1ThermalEnv(VecEnv):
         )
         self.reset_ambient = torch.full((n,), env_cfg.thermal.ambient, device=dev)
 
-        self._scales = self._frame_scales()
-        self._noise = self._frame_noise()
         c = env_cfg.commands  # on the device once: a host-to-device copy each step would stall the GPU
         self._command_ranges = torch.tensor([c.lin_vel_x, c.lin_vel_y, c.ang_vel_yaw], device=dev)
         self._curriculum = torch.zeros((), device=dev)
@@ -318,10 +304,8 @@ class A1ThermalEnv(VecEnv):
     # --------------------------------------------------------------------------------------- step pieces
 
     def _update_reported_temperature(self, temperature: torch.Tensor) -> None:
-        """The robot's temperature reading: a first-order lag of the true value (quantised in _frame)."""
-        lag = self.cfg.env.observations.temperature_lag_s
-        alpha = 1.0 if lag <= 0.0 else 1.0 - math.exp(-self.dt / lag)
-        self.reported_temperature += alpha * (temperature - self.reported_temperature)
+        """The robot's temperature reading: a first-order lag of the true value (quantised in the frame)."""
+        self.temperature_sensor.update(self.reported_temperature, temperature)
 
     def _update_air_time(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(contact, swing time ending with this step's touchdowns) per foot, both (N, 4)."""
@@ -390,67 +374,13 @@ class A1ThermalEnv(VecEnv):
 
     # ----------------------------------------------------------------------------------------- observations
 
-    def _per_entry(self, values: dict[str, float | list[float]]) -> torch.Tensor:
-        """A (frame_dim,) tensor of o_t from per-block values (one number or one per entry; 0 for absent
-        blocks)."""
-        blocks = []
-        for block, size in self.frame_blocks:
-            value = values.get(block, 0.0)
-            blocks.append(torch.tensor(value) if isinstance(value, list) else torch.full((size,), value))
-        return torch.cat(blocks).float().to(self.device)
-
-    def _frame_scales(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Per-entry (offset, scale) of o_t: obs = (x - offset) * scale."""
-        o = self.cfg.env.observations
-        offset = {"joint_pos": self.default_joint_pos.tolist(), "motor_temperature": o.temperature_offset}
-        scale = {
-            "command": [o.lin_vel_scale, o.lin_vel_scale, o.ang_vel_scale],
-            "base_ang_vel": o.ang_vel_scale,
-            "projected_gravity": 1.0,
-            "joint_pos": o.joint_pos_scale,
-            "joint_vel": o.joint_vel_scale,
-            "motor_temperature": o.temperature_scale,
-            "last_action": 1.0,
-        }
-        return self._per_entry(offset), self._per_entry(scale)
-
-    def _frame_noise(self) -> torch.Tensor:
-        """Uniform noise amplitude per entry of o_t, in physical units."""
-        o = self.cfg.env.observations
-        noise = {
-            "base_ang_vel": o.ang_vel_noise,
-            "projected_gravity": o.gravity_noise,
-            "joint_pos": o.joint_pos_noise,
-            "joint_vel": o.joint_vel_noise,
-        }
-        return self._per_entry(noise if o.noise else {})
-
     def measured_temperature(self) -> torch.Tensor:
         """The motor temperatures the robot reads (N, 12) [C]: the lagged reading, quantised."""
-        quantum = self.cfg.env.observations.temperature_quantum
-        if quantum > 0.0:
-            return torch.round(self.reported_temperature / quantum) * quantum
-        return self.reported_temperature
+        return quantise(self.reported_temperature, self.frame_builder.quantum("motor_temperature"))
 
     def _frame(self) -> torch.Tensor:
         """o_t (N, frame_dim) from the current state, scaled, with sensor noise."""
-        sim = self.sim
-        raw = torch.cat(
-            [
-                self.commands,
-                sim.base_ang_vel_b,
-                sim.projected_gravity_b,
-                sim.joint_pos,
-                sim.joint_vel,
-                self.measured_temperature(),
-                self.actions,
-            ],
-            dim=1,
-        )
-        u = torch.rand(raw.shape, generator=self.generator, device=self.device)
-        raw = raw + (2.0 * u - 1.0) * self._noise
-        offset, scale = self._scales
-        return (raw - offset) * scale
+        return self.frame_builder(self, self.generator)
 
     def _critic(self, frame: torch.Tensor) -> torch.Tensor:
         o = self.cfg.env.observations
@@ -487,14 +417,7 @@ class A1ThermalEnv(VecEnv):
 
     def policy_spec(self) -> dict[str, Any]:
         """Everything needed to run the policy elsewhere; written as ``policy.json`` beside the export."""
-        offset, scale = self._scales
-        names = [
-            f"{block}/{entry}"
-            for block, _ in self.frame_blocks
-            for entry in (
-                self.sim.joint_names if block in JOINT_GROUPS else BLOCK_AXES.get(block, ("x", "y", "z"))
-            )
-        ]
+        builder = self.frame_builder
         sim_cfg = self.cfg.sim
         return {
             "task": self.cfg.task,
@@ -502,12 +425,16 @@ class A1ThermalEnv(VecEnv):
             "history_length": self.cfg.env.observations.history_length,
             "history_order": "newest_first",
             "num_actions": self.num_actions,
-            "obs_names": names,
-            "obs_layout": [{"name": block, "size": size} for block, size in self.frame_blocks],
-            "obs_offset": offset.tolist(),
-            "obs_scale": scale.tolist(),
+            "obs_names": builder.table.entry_names(),
+            "obs_layout": builder.table.layout(),
+            "obs_offset": builder.offset.tolist(),
+            "obs_scale": builder.scale.tolist(),
             "command_units": ["m/s", "m/s", "rad/s"],
-            "temperature_quantum_C": self.cfg.env.observations.temperature_quantum,
+            **{
+                block.spec_quantum_key: builder.quantum(block.name)
+                for block in builder.blocks
+                if block.quantum
+            },
             "joint_names": list(self.sim.joint_names),
             "default_joint_pos": self.default_joint_pos.tolist(),
             "action_scale": self.cfg.env.action_scale,

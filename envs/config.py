@@ -1,12 +1,13 @@
 """The task config schema: every section is a frozen dataclass, a task TOML file overrides it.
 
-Importing this module imports the simulator's and the learner's config dataclasses only (no Warp kernels
-are built and no model is loaded).
+Importing this module imports the simulator's and the training's config dataclasses only (no Warp kernels
+are built, no model is loaded, no learner code is imported).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from legged_thermal.config import check_fields
 from legged_thermal.envs.randomisation import RANDOMISATION_TERMS, RandomisationParams
@@ -14,6 +15,9 @@ from legged_thermal.learning.config import TrainConfig
 from legged_thermal.rewards import REWARD_TERMS, RewardParams
 from legged_thermal.sim import SimConfig
 from legged_thermal.thermal.cbf import CBFConfig
+
+if TYPE_CHECKING:
+    from legged_thermal.thermal.params import ThermalParams
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,14 @@ class CommandConfig:
             fraction=("standing_fraction", "turning_fraction"),
             ordered=("lin_vel_x", "lin_vel_y", "ang_vel_yaw"),
         )
+
+    @property
+    def ranges(self) -> dict[str, list[float]]:
+        """The ranges by name, ``[low, high]`` [m/s, m/s, rad/s]: policy.json's ``command_ranges``."""
+        return {
+            name: [float(v) for v in getattr(self, name)]
+            for name in ("lin_vel_x", "lin_vel_y", "ang_vel_yaw")
+        }
 
 
 @dataclass(frozen=True)
@@ -121,6 +133,13 @@ class ThermalEnvConfig:
 
     def __post_init__(self) -> None:
         check_fields(self, non_negative=("joule_coeff",))
+
+    def load_params(self) -> ThermalParams:
+        """The network's parameters: the file's (``params_file``), with ``joule_coeff`` when set."""
+        from legged_thermal.thermal.params import load_thermal_params
+
+        params = load_thermal_params(self.params_file or None)
+        return params.replace(joule_coeff=self.joule_coeff) if self.joule_coeff > 0.0 else params
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,7 @@
 """What every entry point shares (train.py, play.py, each ``python -m legged_thermal.*`` tool): argument
-types with a bound, a parser whose usage errors take one line, and the answer to bad input.
+types with a bound, the shared flags (``--policy``, ``--governor``), a parser whose usage errors take one
+line, and the answer to bad input. A utility of the lowest layer: each tool's ``main``, in whichever
+package it lives, uses it.
 
 Bad input gets one line on stderr, ``<prog>: error: <the value given and what was expected>``, and exit
 status 2, never a traceback: a flag out of range (:class:`ArgumentParser` with the types below), a config
@@ -124,9 +126,38 @@ def warn(message: str) -> None:
     print(f"{prog_name()}: warning: {message}", file=sys.stderr)
 
 
+POLICY_HELP = (
+    "exported policy.pt (with the policy.json beside it), or a shipped policy's name (a1_baseline, "
+    "a1_thermal); default: a1_thermal when shipped, else a1_baseline"
+)
+"""The help of every tool's ``--policy`` (read with :func:`policy_path`)."""
+
+
+def policy_path(arg: str | None) -> Path:
+    """The ``policy.pt`` that a ``--policy`` argument names (see :data:`POLICY_HELP`).
+
+    Raises:
+        InputError: ``arg`` is a name (no ``/``, no ``.pt``) but no shipped policy's.
+    """
+    from legged_thermal.resources import default_policy, shipped_policy, shipped_policy_names
+
+    if arg is None:
+        return default_policy()
+    if "/" not in arg and not arg.endswith(".pt"):
+        if not shipped_policy(arg).is_file():
+            names = shipped_policy_names()
+            raise InputError(
+                f"--policy {arg!r}: no shipped policy of that name; expected one of {', '.join(names)} or "
+                "the path of an exported policy.pt (with its policy.json beside it)"
+            )
+        return shipped_policy(arg)
+    return Path(arg)
+
+
 def add_governor_arguments(parser: argparse.ArgumentParser) -> None:
     """``--governor [FILE]`` and ``--governor-set KEY=VALUE``: the run-time thermal governor between the
-    command and the policy (:mod:`legged_thermal.thermal.governor`); read with :func:`governor_config`."""
+    command and the policy (:mod:`legged_thermal.thermal.governor`); read with
+    :func:`~legged_thermal.thermal.governor.governor_config`."""
     parser.add_argument(
         "--governor",
         nargs="?",
@@ -142,19 +173,3 @@ def add_governor_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="override of a governor parameter, e.g. margin_C=1.5 or estimator.forgetting_s=600 (repeatable)",
     )
-
-
-def governor_config(args: argparse.Namespace) -> Any:
-    """The :class:`~legged_thermal.thermal.governor.GovernorConfig` that :func:`add_governor_arguments`'
-    flags ask for, or None without ``--governor``.
-
-    Raises:
-        InputError: ``--governor-set`` without ``--governor``, or a bad file, key or value (one line).
-    """
-    if args.governor is None:
-        if args.governor_set:
-            raise InputError(f"--governor-set {args.governor_set[0]!r} needs --governor")
-        return None
-    from legged_thermal.thermal.governor import load_governor_config
-
-    return load_governor_config(args.governor or None, args.governor_set)

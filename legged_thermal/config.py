@@ -160,14 +160,23 @@ def from_dict(cls: type[C], data: Mapping[str, Any], *, path: str = "") -> C:
         raise ConfigError(f"{path or '<root>'}: {error}") from None
 
 
-def build(cls: type[C], files: Sequence[str | Path] = (), overrides: Sequence[str] = ()) -> C:
-    """Defaults of ``cls``, then each TOML file, then each ``key=VALUE`` override, checked."""
+def build(
+    cls: type[C], files: Sequence[str | Path] = (), overrides: Sequence[str] = (), *, section: str = ""
+) -> C:
+    """Defaults of ``cls``, then each TOML file, then each ``key=VALUE`` override, checked.
+
+    With ``section`` (a dotted key such as ``env.thermal``), ``cls`` is that table of the files: only it
+    is read of each, and the overrides' keys are ``cls``'s.
+    """
     data: dict[str, Any] = to_dict(cls())
     for file in files:
-        data = merge(data, load_toml(file))
+        table = load_toml(file)
+        for key in section.split(".") if section else ():
+            table = table.get(key, {})
+        data = merge(data, table)
     for text in overrides:
         data = merge(data, parse_override(text))
-    return from_dict(cls, data)
+    return from_dict(cls, data, path=section)
 
 
 def to_toml(obj: Any) -> str:

@@ -12,7 +12,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from legged_thermal.eval.scenario import Scenario, policy_path
+from legged_thermal.cli import policy_path
+from legged_thermal.scenario.config import Scenario
 from legged_thermal.sim import default_backend
 
 
@@ -29,8 +30,8 @@ class _StepLoggers:
 
 def main(args: argparse.Namespace) -> int:
     """Play the policy of ``args``; returns the exit code."""
-    from legged_thermal.cli import governor_config
     from legged_thermal.interrupts import interrupt_on_sigterm
+    from legged_thermal.thermal.governor import governor_config
 
     governor = governor_config(args)
     interrupt_on_sigterm()

@@ -124,7 +124,10 @@ def export_only(args: argparse.Namespace, cfg: TaskConfig, device: str) -> int:
     env = A1ThermalEnv(replace(cfg, ["env.num_envs=1"]), device=device)
     runner = make_runner(env, cfg.train, None, device)
     runner.load(checkpoint)
-    path = export_policy(runner.alg.get_policy(), env.policy_spec(), checkpoint.parent / "exported")
+    ranges = env.cfg.env.commands.ranges
+    path = export_policy(
+        runner.alg.get_policy(), env.policy_spec(), checkpoint.parent / "exported", command_ranges=ranges
+    )
     print(f"exported {checkpoint} to {path} (+ policy.json)")
     return 0
 

@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 import torch
 
-from legged_thermal.cli import run_main
+from legged_thermal.cli import policy_path, run_main
 from legged_thermal.eval.commands import (
     AXES,
     COMMANDS,
@@ -21,8 +21,10 @@ from legged_thermal.eval.commands import (
     training_ranges,
 )
 from legged_thermal.eval.commands import main as commands_main
-from legged_thermal.eval.scenario import Scenario, curve, load_policy_for_eval, policy_path, summarise
+from legged_thermal.eval.scenario import load_policy_for_eval
 from legged_thermal.learning.export import read_policy_spec
+from legged_thermal.scenario.config import Scenario
+from legged_thermal.scenario.tally import curve, summarise
 
 STATS = {f"{a}_error_mean" for a in AXES} | {f"{a}_mean" for a in AXES}
 ROW_KEYS = {

@@ -67,6 +67,25 @@ def test_layers_apply_in_order(tmp_path: Path) -> None:
     assert cfg.terms["tracking_exp"] == SigmaParams(weight=0.8, sigma=0.25)
 
 
+def test_a_section_of_the_files_builds_alone(tmp_path: Path) -> None:
+    """``section``: one table of files written for a larger config, its errors named by their full key."""
+    path = write(tmp_path, "name = 'file'\n[inner]\nnum_envs = 64\n")
+    assert build(Inner, [path], ["spacing=3"], section="inner") == Inner(num_envs=64, spacing=3.0)
+    assert build(Inner, [write(tmp_path, "name = 'file'\n")], section="inner") == Inner()
+    with pytest.raises(ConfigError, match=r"unknown config key 'inner\.spacng'.*spacing"):
+        build(Inner, [write(tmp_path, "[inner]\nspacng = 1.0\n")], section="inner")
+
+
+def test_the_thermal_section_of_a_task_is_the_task_s() -> None:
+    from legged_thermal.envs.config import TaskConfig, ThermalEnvConfig
+    from legged_thermal.envs.tasks import TASKS
+
+    for task in TASKS.names():
+        files = TASKS.get(task).files()
+        thermal = build(ThermalEnvConfig, files, section="env.thermal")
+        assert thermal == build(TaskConfig, files).env.thermal
+
+
 def test_override_values_parse_as_toml() -> None:
     assert parse_override("a.b=[1, 2.5]") == {"a": {"b": [1, 2.5]}}
     assert parse_override("a='x y'") == {"a": "x y"}
@@ -143,7 +162,7 @@ def test_the_task_holds_the_recipe_and_paper_restores_the_paper() -> None:
     from legged_thermal.train import resolve_config
 
     recipe = resolve_config(_train_args(), "cuda")
-    assert recipe.env.randomisation_ramp_steps == 4800 and recipe.env.commands.lin_vel_x == (0.0, 1.2)
+    assert recipe.env.randomisation_ramp_steps == 4800 and recipe.env.commands.lin_vel_x == (-0.5, 1.2)
     assert recipe.rewards["motor_temperature_cbf"].weight == 0.04
     assert recipe.rewards["motor_temperature_cbf"].weight_ramp_steps == (6000, 9600)
     assert (

@@ -177,21 +177,25 @@ def test_limit_targets_closed_form() -> None:
 
 def test_safety_monitor_triggers() -> None:
     monitor = safety.SafetyMonitor(safety.SafetyConfig(), control_period_s=0.02, t_max_C=60.0)
-    ok = state_with()
+
+    def standing(**values: np.ndarray) -> RobotState:
+        return state_with(**{"joint_pos": np.array([0.0, 0.8, -1.5] * 4), **values})
+
+    ok = standing()
     assert monitor.check_state(ok, age_s=0.04) is None  # two periods: still fine
     assert monitor.check_state(ok, age_s=0.0401) == safety.STALE_STATE
     for degrees, expected in ((59.0, None), (61.0, safety.FALL)):
         angle = math.radians(degrees)
         quat = np.array([math.cos(angle / 2), 0.0, math.sin(angle / 2), 0.0])
-        assert monitor.check_state(state_with(quaternion_wxyz=quat), 0.0) == expected
+        assert monitor.check_state(standing(quaternion_wxyz=quat), 0.0) == expected
     fast = np.zeros(12)
     fast[7] = 24.5
-    assert monitor.check_state(state_with(joint_vel=fast), 0.0) == safety.JOINT_SPEED
+    assert monitor.check_state(standing(joint_vel=fast), 0.0) == safety.JOINT_SPEED
     hot = np.full(12, 40.0)
     hot[11] = 57.0
-    assert monitor.check_state(state_with(motor_temperature=hot), 0.0) is None
+    assert monitor.check_state(standing(motor_temperature=hot), 0.0) is None
     hot[11] = 58.0  # T_max 60 less the 2 C margin
-    assert monitor.check_state(state_with(motor_temperature=hot), 0.0) == safety.OVERHEAT
+    assert monitor.check_state(standing(motor_temperature=hot), 0.0) == safety.OVERHEAT
     assert monitor.check_policy(0.03) is None and monitor.check_policy(0.05) == safety.POLICY_STALLED
 
 

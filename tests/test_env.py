@@ -93,7 +93,7 @@ def test_barrier_temperatures_live_in_env_thermal_barrier() -> None:
 
 def test_gamma_T_follows_the_task_barrier() -> None:
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
-    from legged_thermal.thermal.network import constant_heat
+    from legged_thermal.thermal.heat import constant_heat
 
     default = A1ThermalEnv(task_config("a1_thermal", "env.num_envs=1"), device="cpu", backend="mujoco")
     cfg = task_config("a1_thermal", "env.num_envs=1", "env.thermal.barrier.t_clip_max=70.0")

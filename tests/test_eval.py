@@ -76,7 +76,7 @@ def test_endurance_reports_every_key(exported_policy: Path, capsys: pytest.Captu
 
 def test_endurance_on_rough_ground(exported_policy: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """--terrain rough: the periodic heightfield with the wrap, recorded in the JSON."""
-    from legged_thermal.eval.scenario import Scenario, scenario_overrides
+    from legged_thermal.scenario.config import Scenario, scenario_overrides
 
     overrides = scenario_overrides(Scenario(terrain="rough"))
     assert 'sim.terrain="heightfield"' in overrides and "sim.terrain_wrap=true" in overrides
@@ -101,7 +101,7 @@ def test_every_robot_gets_the_scenario_command(task: str) -> None:
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
     from legged_thermal.envs.config import TaskConfig
     from legged_thermal.envs.tasks import TASKS
-    from legged_thermal.eval.scenario import Scenario, scenario_overrides
+    from legged_thermal.scenario.config import Scenario, scenario_overrides
 
     scenario = Scenario(num_envs=64, command=(0.05, 0.02, 0.5))
     env = A1ThermalEnv(build(TaskConfig, TASKS.get(task).files(), scenario_overrides(scenario)), device="cpu")
@@ -216,7 +216,8 @@ def test_thermal_scalings_give_the_scaled_network() -> None:
 
     import torch
 
-    from legged_thermal.eval.scenario import Scenario, make_env
+    from legged_thermal.eval.scenario import make_env
+    from legged_thermal.scenario.config import Scenario
     from legged_thermal.thermal import ThermalNetwork
 
     scenario = Scenario(
@@ -252,7 +253,7 @@ def test_timeline_windows_and_trace() -> None:
     """The first and last 5 minutes' mean speed and the per-bin trace of a synthetic 400 s run."""
     import torch
 
-    from legged_thermal.eval.timeline import Timeline
+    from legged_thermal.scenario.timeline import Timeline
 
     timeline = Timeline(20000, 0.02, "cpu")  # 400 s: the windows are steps [0, 15000) and [5000, 20000)
     assert timeline.bin_steps == 112  # ceil(20000 / 180)
@@ -322,7 +323,7 @@ def test_thermal_mismatch_runs_draws_and_replots(
 def test_trips_and_falls_are_counted_apart() -> None:
     """The median time to protection is over the robots that tripped: in the stored rough-ground run of
     a1_thermal (9 tripped, 7 fell) it is the 5th of the 9 trips, 8.016 min; a fallen robot is no trip."""
-    from legged_thermal.eval.scenario import lower_median
+    from legged_thermal.scenario.tally import lower_median
 
     stored = json.loads((ROOT / "docs" / "results" / "a1_thermal-endurance-rough.json").read_text())
     per_env = stored["minutes_to_protection_per_env"]

@@ -1,10 +1,11 @@
-"""The package's import graph, read from the source tree with ``ast``: no module imports itself in a cycle.
+"""The package's import graph, read from the source tree with ``ast``: its modules import only downward,
+in the order of :data:`LAYERS`, and no module imports itself in a cycle.
 
 Every module of the folders that setup.cfg's ``package_dir`` maps into ``legged_thermal`` is parsed. An
 import of ``legged_thermal.*`` (absolute or relative, at module level or inside a function) is an edge
-to the module it names, not to that module's parent packages; imports under ``if TYPE_CHECKING:`` are
-skipped, as they never run. A package ``__init__`` with ``lazy_exports`` has an edge to each submodule
-it serves.
+to the module it names, not to that module's parent packages. Imports under ``if TYPE_CHECKING:`` are
+edges of the layer rule (a type names what a module depends on) but not of the cycle check, as they
+never run. A package ``__init__`` with ``lazy_exports`` has an edge to each submodule it serves.
 """
 
 from __future__ import annotations
@@ -19,6 +20,42 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = "legged_thermal"
 
 Graph = dict[str, set[str]]
+
+LAYERS: tuple[dict[str, tuple[str, ...]], ...] = (
+    {
+        "utilities": (
+            "",
+            "config",
+            "registry",
+            "errors",
+            "progress",
+            "provenance",
+            "cli",
+            "lazy",
+            "masks",
+            "interrupts",
+            "device",
+            "resources",
+        )
+    },
+    {"sim": ("sim",)},
+    {"thermal": ("thermal",)},
+    {"rewards": ("rewards",)},
+    {"training config": ("learning.config",)},
+    {"envs": ("envs",)},
+    {"learning": ("learning",)},
+    {"telemetry": ("telemetry",)},
+    {"scenario": ("scenario",)},
+    {"eval": ("eval",), "deploy": ("deploy",)},
+    {"entry points": ("train", "play", "bench", "bench_graphs")},
+)
+"""The package's layers, lowest first: a module imports modules of its own layer and of the layers below,
+never above, and never of a layer beside its own (eval and deploy: what both need lies below them, in
+``scenario``). Names are relative to ``legged_thermal`` (``""``: its ``__init__``) and stand for the module
+and, for a package, every module in it; the longest name wins, so the training config dataclasses
+(``learning.config``, data that the task config holds) lie below the learner's code and the envs. ``cli``
+(argument types, bad input answered in one line) is a utility: every tool's ``main`` uses it, in whichever
+layer the tool lives."""
 
 
 def package_dirs(root: Path) -> dict[str, Path]:
@@ -47,13 +84,14 @@ def _is_type_checking(test: ast.expr) -> bool:
     )
 
 
-def _run_time_nodes(tree: ast.AST) -> list[ast.AST]:
-    """Every node of ``tree`` except the bodies of ``if TYPE_CHECKING:`` (their ``else`` runs)."""
+def _nodes(tree: ast.AST, *, type_checking: bool) -> list[ast.AST]:
+    """Every node of ``tree``; without ``type_checking``, not the bodies of ``if TYPE_CHECKING:`` (their
+    ``else`` runs)."""
     nodes, stack = [], [tree]
     while stack:
         node = stack.pop()
         nodes.append(node)
-        if isinstance(node, ast.If) and _is_type_checking(node.test):
+        if not type_checking and isinstance(node, ast.If) and _is_type_checking(node.test):
             stack.extend(node.orelse)
             continue
         stack.extend(ast.iter_child_nodes(node))
@@ -81,11 +119,14 @@ def _lazy_export_targets(tree: ast.Module, nodes: list[ast.AST]) -> list[str]:
     return targets
 
 
-def module_imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
-    """The ``legged_thermal`` modules that module ``name`` (source ``path``) imports when it runs."""
+def module_imports(
+    name: str, path: Path, modules: dict[str, Path], *, type_checking: bool = False
+) -> set[str]:
+    """The ``legged_thermal`` modules that module ``name`` (source ``path``) imports when it runs, and with
+    ``type_checking`` those it imports for type checking too."""
     tree = ast.parse(path.read_text(), filename=str(path))
     is_package = path.name == "__init__.py"
-    nodes = _run_time_nodes(tree)
+    nodes = _nodes(tree, type_checking=type_checking)
     edges = set()
     for node in nodes:
         if isinstance(node, ast.Import):
@@ -105,10 +146,46 @@ def module_imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
     return {e for e in edges if e == PACKAGE or e.startswith(PACKAGE + ".")}
 
 
-def import_graph(root: Path) -> Graph:
-    """Module -> the package modules it imports, for every module of the tree at ``root``."""
+def import_graph(root: Path, *, type_checking: bool = False) -> Graph:
+    """Module -> the package modules it imports (with ``type_checking``: for type checking too), for every
+    module of the tree at ``root``."""
     modules = discover_modules(package_dirs(root))
-    return {name: module_imports(name, path, modules) for name, path in modules.items()}
+    return {
+        name: module_imports(name, path, modules, type_checking=type_checking)
+        for name, path in modules.items()
+    }
+
+
+def _layer_names() -> dict[str, tuple[int, str]]:
+    return {
+        name: (rank, layer)
+        for rank, tier in enumerate(LAYERS)
+        for layer, names in tier.items()
+        for name in names
+    }
+
+
+def layer_of(module: str) -> tuple[int, str] | None:
+    """(rank, name) of the layer of ``module`` in :data:`LAYERS`, or None where no name covers it."""
+    names = _layer_names()
+    parts = module.removeprefix(PACKAGE).removeprefix(".").split(".")
+    for end in range(len(parts), 0, -1):
+        key = ".".join(parts[:end])
+        if key in names and (key or module == PACKAGE):
+            return names[key]
+    return None
+
+
+def layer_violations(graph: Graph) -> list[str]:
+    """Each edge of ``graph`` that goes up :data:`LAYERS` or to a layer beside its own, as one line."""
+    violations = []
+    for module, targets in sorted(graph.items()):
+        rank, layer = layer_of(module) or (-1, "none")
+        for target in sorted(targets):
+            target_rank, target_layer = layer_of(target) or (len(LAYERS), "none")
+            if target_rank > rank or (target_rank == rank and target_layer != layer):
+                violations.append(f"{module} ({layer}) imports {target} ({target_layer})")
+    return violations
 
 
 def find_cycles(graph: Graph) -> list[list[str]]:
@@ -180,6 +257,36 @@ def test_every_imported_package_module_exists() -> None:
     assert not missing, "\n".join(missing)
 
 
+def test_every_module_has_a_layer() -> None:
+    unplaced = sorted(module for module in import_graph(ROOT) if layer_of(module) is None)
+    assert not unplaced, "modules that no layer of LAYERS names: " + ", ".join(unplaced)
+
+
+def test_imports_go_down_the_layers() -> None:
+    violations = layer_violations(import_graph(ROOT, type_checking=True))
+    assert not violations, "imports against LAYERS:\n" + "\n".join(violations)
+
+
+def test_an_upward_or_sideways_import_breaks_the_layers() -> None:
+    assert layer_of("legged_thermal") == layer_of("legged_thermal.cli") == (0, "utilities")
+    assert layer_of("legged_thermal.learning.config")[0] < layer_of("legged_thermal.envs.config")[0]
+    assert layer_of("legged_thermal.envs.config")[0] < layer_of("legged_thermal.learning.runner")[0]
+    assert layer_of("legged_thermal.eval.scenario")[0] == layer_of("legged_thermal.deploy.session")[0]
+    assert layer_of("legged_thermal.unknown") is None
+    graph = import_graph(ROOT, type_checking=True)
+    before = set(layer_violations(graph))
+    graph["legged_thermal.thermal.network"].add("legged_thermal.envs.config")
+    graph["legged_thermal.learning.config"].add("legged_thermal.learning.runner")
+    graph["legged_thermal.deploy.session"].add("legged_thermal.eval.scenario")
+    graph["legged_thermal.eval.tables"].add("legged_thermal.eval.plots")  # the same layer: allowed
+    graph["legged_thermal.eval.tables"].add("legged_thermal.scenario.tally")  # downward: allowed
+    assert [line for line in layer_violations(graph) if line not in before] == [
+        "legged_thermal.deploy.session (deploy) imports legged_thermal.eval.scenario (eval)",
+        "legged_thermal.learning.config (training config) imports legged_thermal.learning.runner (learning)",
+        "legged_thermal.thermal.network (thermal) imports legged_thermal.envs.config (envs)",
+    ]
+
+
 @pytest.fixture
 def toy_tree(tmp_path: Path) -> Path:
     """A package ``legged_thermal`` (folder pkg/) and ``legged_thermal.extra`` (folder extra/)."""
@@ -219,6 +326,8 @@ def test_the_graph_reads_every_kind_of_import(toy_tree: Path) -> None:
         "legged_thermal.extra": set(),
         "legged_thermal.extra.d": {"legged_thermal.sub.c"},  # C is no module: the edge goes to c
     }
+    with_types = import_graph(toy_tree, type_checking=True)["legged_thermal.sub.c"]
+    assert with_types == {"legged_thermal.sub.b", "legged_thermal.extra.d"}
 
 
 def test_a_cycle_is_found_and_printed(toy_tree: Path) -> None:

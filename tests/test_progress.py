@@ -106,7 +106,9 @@ def test_play_takes_quiet_and_no_plots() -> None:
 
 def test_a_run_reports_to_the_bar() -> None:
     """scenario.run feeds the bar each step: the end shows the whole run and every robot walking."""
-    from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path, run
+    from legged_thermal.cli import policy_path
+    from legged_thermal.eval.scenario import load_policy_for_eval, run
+    from legged_thermal.scenario.config import Scenario
 
     scenario = Scenario(minutes=0.5 / 60.0, num_envs=2, backend="mujoco", warmup_s=0.1)
     env, policy, spec = load_policy_for_eval(policy_path("a1_thermal"), scenario, "cpu")

@@ -20,7 +20,7 @@ from legged_thermal.config import ConfigError, build
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.randomisation import RANDOMISATION_TERMS
 from legged_thermal.envs.tasks import TASKS
-from legged_thermal.eval.scenario import Scenario, scenario_overrides
+from legged_thermal.scenario.config import Scenario, scenario_overrides
 from legged_thermal.sim import BACKENDS, MujocoA1Sim, SimConfig, make_sim
 from legged_thermal.sim.backend import SimBackend
 

@@ -5,8 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
+from legged_thermal.cli import policy_path
 from legged_thermal.eval.resting import LIE_DOWN, POLICY, REST, STAND_UP, RestPostures
-from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path
+from legged_thermal.eval.scenario import load_policy_for_eval
+from legged_thermal.scenario.config import Scenario
 from legged_thermal.thermal.governor import GovernorConfig, RestConfig, load_governor_config
 
 

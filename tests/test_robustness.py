@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 
+from legged_thermal.cli import policy_path
 from legged_thermal.eval.robustness import (
     CONDITIONS,
     PUSH_DURATION_S,
@@ -25,8 +26,8 @@ from legged_thermal.eval.robustness import (
     run_condition,
 )
 from legged_thermal.eval.robustness import main as robustness_main
-from legged_thermal.eval.scenario import Scenario, policy_path
 from legged_thermal.learning.export import read_policy_spec
+from legged_thermal.scenario.config import Scenario
 from legged_thermal.sim.robot import JOINT_NAMES
 
 ROBOT_MASS = 12.453  # [kg], both A1 models (resources/robots/a1_menagerie/README.md)

@@ -9,11 +9,12 @@ from pathlib import Path
 import pytest
 import torch
 
+from legged_thermal.cli import policy_path
 from legged_thermal.config import build
 from legged_thermal.envs.a1_thermal import A1ThermalEnv
 from legged_thermal.envs.config import TaskConfig
 from legged_thermal.envs.tasks import TASKS
-from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path
+from legged_thermal.eval.scenario import load_policy_for_eval
 from legged_thermal.learning import rebuild
 from legged_thermal.learning.checkpoint import (
     METADATA_KEY,
@@ -24,6 +25,7 @@ from legged_thermal.learning.checkpoint import (
 )
 from legged_thermal.learning.runner import INIT_FROM_LOAD_CFG, make_runner
 from legged_thermal.resources import default_policy, resource_path, shipped_policy
+from legged_thermal.scenario.config import Scenario
 
 # Each shipped policy and the band its forward speed falls in for a 1 m/s command (docs/RESULTS.md, 30-minute
 # runs: 0.98 m/s each); the thermal-aware bands are wider, the bands only catch a policy that

@@ -14,11 +14,13 @@ import numpy as np
 import pytest
 import torch
 
-from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path, rollout
-from legged_thermal.eval.sim2sim import ROBOT, controller_overrides
+from legged_thermal.cli import policy_path
+from legged_thermal.eval.scenario import load_policy_for_eval, rollout
+from legged_thermal.eval.sim2sim import ROBOT
 from legged_thermal.eval.sim2sim import main as sim2sim_main
 from legged_thermal.learning.export import read_policy_spec
 from legged_thermal.resources import resource_path
+from legged_thermal.scenario.config import Scenario, controller_overrides
 from legged_thermal.sim import SimConfig, make_sim
 from legged_thermal.sim.mujoco import MujocoA1Sim
 from legged_thermal.sim.robot import FOOT_NAMES, THIGH_NAMES

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from legged_thermal.sim import A1Sim, MujocoA1Sim, SimConfig
+from legged_thermal.sim.robot import JOINT_RANGES
 
 CFG = SimConfig()
 JOINT_TOL = 1e-3  # [rad] (measured on CPU: 5e-7)
@@ -53,6 +54,8 @@ def test_same_interface(backends: tuple[A1Sim, MujocoA1Sim]) -> None:
     assert newton_sim.body_names == mujoco_sim.body_names
     assert torch.allclose(newton_sim.total_mass, mujoco_sim.total_mass)
     assert torch.allclose(newton_sim.joint_limits, mujoco_sim.joint_limits)
+    # the models' ranges are the A1's facts that the safety layer limits targets to
+    assert torch.equal(mujoco_sim.joint_limits, torch.tensor(JOINT_RANGES))
 
 
 def test_open_loop_trajectories_agree(backends: tuple[A1Sim, MujocoA1Sim]) -> None:

@@ -15,10 +15,11 @@ import torch
 
 from legged_thermal.eval.calibrate import write_calibration
 from legged_thermal.thermal.cbf import CBFConfig, cbf_barrier, derive_gamma_T
+from legged_thermal.thermal.heat import constant_heat, motor_heat
 from legged_thermal.thermal.network import (
     ENV_PARAMETERS,
     ThermalNetwork,
-    constant_heat,
+    barrier_gamma_T,
     discretize_zoh,
     state_space_matrices,
     time_constants,
@@ -389,6 +390,23 @@ def test_gamma_T_satisfies_eq8_and_is_the_largest(a1: ThermalParams) -> None:
     assert no_heat.gamma_T > gamma
     with pytest.raises(ValueError, match="does not cool"):
         derive_gamma_T(torch.tensor([1.0, -1.0]), cbf)
+
+
+def test_gamma_T_without_a_network_is_the_network_s(a1: ThermalParams) -> None:
+    for cbf, dt in ((CBFConfig(), 0.02), (CBFConfig(t_max=58.0, include_constant_heat=False), 0.1)):
+        assert barrier_gamma_T(a1, cbf, dt=dt) == ThermalNetwork(a1, 1, "cpu", dt, cbf=cbf).gamma_T
+
+
+def test_motor_heat_is_joule_and_friction_heat() -> None:
+    """Q = k tau_rms^2 + f |joint speed| [W], per motor; written in place where asked."""
+    tau_sq = torch.tensor([[4.0, 9.0]], dtype=F64)
+    speed = torch.tensor([[-2.0, 3.0]], dtype=F64)
+    joule = torch.tensor([[0.5, 0.25]], dtype=F64)
+    heat = motor_heat(tau_sq, speed, joule_coeff=joule, friction_torque=0.1)
+    assert torch.allclose(heat, torch.tensor([[2.0 + 0.2, 2.25 + 0.3]], dtype=F64), rtol=0, atol=1e-15)
+    out, abs_speed = tau_sq.clone(), torch.empty_like(speed)
+    assert motor_heat(out, speed, joule_coeff=joule, friction_torque=0.1, out=out, abs_speed=abs_speed) is out
+    assert torch.equal(out, heat) and torch.equal(abs_speed, speed.abs())
 
 
 def test_cbf_barrier_clips_and_converts_units() -> None:

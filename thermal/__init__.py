@@ -1,6 +1,7 @@
 """Whole-body thermal model of the quadruped (paper section II) and its control barrier function.
 
 - :mod:`.params`: :class:`ThermalParams`, the validated network, and the TOML loader.
+- :mod:`.heat`: the heat law, each motor's heat from its torque and speed, and the constant heat.
 - :mod:`.network`: :class:`ThermalNetwork`, the batched ZOH-discretised model used in the env.
 - :mod:`.cbf`: the barrier of the thermal reward and gamma_T from eq. 8 (torch only).
 - :mod:`.sysid`: least-squares identification of grouped parameters from traces.

@@ -33,6 +33,7 @@ stands up again (:class:`RestConfig`) is the controller's and the evaluation's p
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,9 +41,11 @@ from pathlib import Path
 import torch
 
 from legged_thermal.config import check_fields
+from legged_thermal.sim.robot import LEG_LYING_POSE
 
-from .cbf import SECONDS_PER_MINUTE
-from .network import constant_heat, discretize_zoh, state_space_matrices
+from .cbf import SECONDS_PER_MINUTE, CBFConfig
+from .heat import constant_heat, motor_heat
+from .network import barrier_gamma_T, discretize_zoh, state_space_matrices
 from .online import EstimatorConfig, OnlineThermalEstimator
 from .params import ThermalParams
 
@@ -62,8 +65,9 @@ class RestConfig:
     """Time to move them from where they lie to the policy's default pose [s]."""
     hold_s: float = 0.5
     """Time the default pose is held before the policy walks again [s]."""
-    lying_pose: tuple[float, float, float] = (0.0, 1.2, -2.7)
-    """Hip, thigh and calf angle of each leg lying on the belly [rad] (the calf at its range's end)."""
+    lying_pose: tuple[float, float, float] = LEG_LYING_POSE
+    """Hip, thigh and calf angle of each leg lying on the belly [rad] (the A1's,
+    :data:`legged_thermal.sim.robot.LEG_LYING_POSE`)."""
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("lie_s", "stand_s"), non_negative=("hold_s",))
@@ -251,6 +255,24 @@ class ThermalGovernor:
             ambient_C=self.estimator.ambient,
         )
 
+    @classmethod
+    def for_barrier(
+        cls,
+        params: ThermalParams,
+        barrier: CBFConfig,
+        num_envs: int,
+        *,
+        dt: float,
+        t_max: float,
+        config: GovernorConfig = GovernorConfig(),
+        device: str | torch.device = "cpu",
+    ) -> ThermalGovernor:
+        """The governor of the network ``params`` whose gamma_T is eq. 8's with ``barrier`` (a task's
+        ``env.thermal.barrier``) at the control step ``dt`` [s], as the task's env derives it
+        (:func:`~.network.barrier_gamma_T`); the other arguments as the constructor's."""
+        gamma_T = barrier_gamma_T(params, barrier, dt=dt)
+        return cls(params, num_envs, dt=dt, t_max=t_max, gamma_T=gamma_T, config=config, device=device)
+
     def reset(self, env_mask: torch.Tensor, motor_temperature: torch.Tensor) -> None:
         """Start the robots in ``env_mask`` (N,) bool afresh (walking at full command, a new fit) from
         their readings (N, M) [C]."""
@@ -266,8 +288,10 @@ class ThermalGovernor:
     def _heat(self) -> torch.Tensor:
         """The heat the prediction holds per node (N, n) [W]: each motor's filtered tau_rms^2 times its
         estimated Joule coefficient, its friction heat and the constant heat."""
-        joule = self.params.joule_coeff * self.estimator.joule_scale * self._tau_sq
-        motor = joule + self.params.friction_torque * self._speed
+        joule_coeff = self.params.joule_coeff * self.estimator.joule_scale
+        motor = motor_heat(
+            self._tau_sq, self._speed, joule_coeff=joule_coeff, friction_torque=self.params.friction_torque
+        )
         heat = self._constant_heat.repeat(self.num_envs, 1)
         heat[:, : self._m] += motor
         return heat
@@ -388,6 +412,22 @@ def load_governor_config(path: str | Path | None = None, overrides: list[str] = 
     return build(GovernorConfig, [path if path is not None else default_governor_path()], overrides)
 
 
+def governor_config(args: argparse.Namespace) -> GovernorConfig | None:
+    """The parameters that the flags of :func:`~legged_thermal.cli.add_governor_arguments` ask for, or None
+    without ``--governor``.
+
+    Raises:
+        InputError: ``--governor-set`` without ``--governor``, or a bad file, key or value (one line).
+    """
+    if args.governor is None:
+        if args.governor_set:
+            from legged_thermal.errors import InputError
+
+            raise InputError(f"--governor-set {args.governor_set[0]!r} needs --governor")
+        return None
+    return load_governor_config(args.governor or None, args.governor_set)
+
+
 __all__ = [
     "LIE",
     "MODE_NAMES",
@@ -398,5 +438,6 @@ __all__ = [
     "RestConfig",
     "ThermalGovernor",
     "default_governor_path",
+    "governor_config",
     "load_governor_config",
 ]

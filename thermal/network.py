@@ -16,8 +16,9 @@ each motor's Joule coefficient, driver power, heat capacity and resistance to am
 own, every env gets its own (A, B), discretised in one batched matrix exponential when the parameters
 change (not in the step), and the step uses batched products; until then all envs share one (A, B).
 
-Motor heat: Q = joule_coeff * tau_rms^2 + driver_power + friction_torque * |joint speed| [W]; passive
-nodes get their constant power.
+Motor heat: Q = joule_coeff * tau_rms^2 + driver_power + friction_torque * |joint speed| [W]
+(:mod:`.heat`: :func:`~.heat.motor_heat`, the part that depends on the motion, and
+:func:`~.heat.constant_heat`); passive nodes get their constant power.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import torch
 from legged_thermal.masks import assign_rows, rows
 
 from .cbf import CBFConfig, derive_gamma_T, zero_torque_rate_at_clip_max
+from .heat import constant_heat, motor_heat
 from .params import ThermalParams
 
 ENV_PARAMETERS = ("joule_scale", "driver_power_scale", "capacitance_scale", "ambient_resistance_scale")
@@ -101,13 +103,17 @@ def discretize_zoh(F: torch.Tensor, G: torch.Tensor, dt: float) -> tuple[torch.T
     return exp[..., :n, :n].clone(), exp[..., :n, n:].clone()
 
 
-def constant_heat(params: ThermalParams) -> torch.Tensor:
-    """Heat that does not depend on the motion, per state node (n,) [W], float64.
+def barrier_gamma_T(params: ThermalParams, barrier: CBFConfig, *, dt: float) -> float:
+    """gamma_T of eq. 8 [1/min] for the network ``params`` stepped every ``dt`` [s], with ``barrier``'s
+    reference state: the :attr:`ThermalNetwork.gamma_T` of such a network, without building one.
 
-    Motors get ``driver_power``, passive nodes their ``constant_power``.
+    Raises:
+        ValueError: If a motor does not cool in the eq. 8 reference state.
     """
-    passive = params.constant_power or (0.0,) * len(params.passive_names)
-    return torch.tensor((params.driver_power,) * params.num_motors + tuple(passive), dtype=torch.float64)
+    F, G = state_space_matrices(params)
+    A, B = discretize_zoh(F, G, float(dt))
+    rate = zero_torque_rate_at_clip_max(A, B, float(dt), params.num_motors, constant_heat(params), barrier)
+    return derive_gamma_T(rate, barrier)
 
 
 def time_constants(params: ThermalParams) -> torch.Tensor:
@@ -394,9 +400,14 @@ class ThermalNetwork:
         self._refresh()
         q = self._motor_heat  # motion-dependent motor heat [W]; the driver heat is in the constants
         torch.mul(tau_rms, tau_rms, out=q)
-        q.mul_(self._joule)
-        torch.abs(joint_speed, out=self._abs_speed)
-        q.add_(self._abs_speed, alpha=self.params.friction_torque)
+        motor_heat(
+            q,
+            joint_speed,
+            joule_coeff=self._joule,
+            friction_torque=self.params.friction_torque,
+            out=q,
+            abs_speed=self._abs_speed,
+        )
 
         x = self.temperature[:, : self._num_states]
         increment = self._increment
@@ -443,7 +454,9 @@ class ThermalNetwork:
         self._refresh()
         tau = torch.as_tensor(tau_rms, device=self.device, dtype=self.dtype)
         speed = torch.as_tensor(joint_speed, device=self.device, dtype=self.dtype)
-        heat = self._joule * tau.square() + self.params.friction_torque * speed.abs()
+        heat = motor_heat(
+            tau.square(), speed, joule_coeff=self._joule, friction_torque=self.params.friction_torque
+        )
         amb = torch.as_tensor(ambient, device=self.device, dtype=self.dtype)
         amb = amb.expand(heat.shape[:-1])
         if self._steady_motor_T.dim() == 3:  # one matrix per env
@@ -457,8 +470,8 @@ class ThermalNetwork:
 __all__ = [
     "ENV_PARAMETERS",
     "ThermalNetwork",
+    "barrier_gamma_T",
     "conductances",
-    "constant_heat",
     "discretize_zoh",
     "state_space_matrices",
     "time_constants",

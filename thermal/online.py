@@ -37,7 +37,8 @@ import torch
 from legged_thermal.config import check_fields
 from legged_thermal.masks import assign_rows, rows
 
-from .network import constant_heat, discretize_zoh, state_space_matrices
+from .heat import constant_heat, motor_heat
+from .network import discretize_zoh, state_space_matrices
 from .params import ThermalParams
 
 
@@ -197,11 +198,14 @@ class OnlineThermalEstimator:
     ) -> None:
         """Add one control step: its RMS torques (N, M) [N m] and joint speeds (N, M) [rad/s], and the
         readings (N, M) [C] at its end."""
-        tau_sq = tau_rms.to(self._base).square()
-        friction = self._friction * joint_speed.to(self._base).abs()
+        tau_sq, speed = tau_rms.to(self._base).square(), joint_speed.to(self._base)
+        # The motor heat is linear in theta: its friction part is known (theta = 0), its Joule part is
+        # theta times the file's.
+        friction = motor_heat(tau_sq, speed, joule_coeff=0.0, friction_torque=self._friction)
+        joule_heat = motor_heat(tau_sq, speed, joule_coeff=self._joule, friction_torque=0.0)
         # Advance the known part and the sensitivities with this step's input (x <- A x + B u).
         self._base = self._base @ self._A_T + friction @ self._B_motor.T + self._B_const
-        joule_heat = (self._joule * tau_sq).unsqueeze(1)  # (N, 1, M): heat per unit theta [W]
+        joule_heat = joule_heat.unsqueeze(1)  # (N, 1, M): heat per unit theta [W]
         self._joule_sensitivity = self._A @ self._joule_sensitivity + self._B_motor * joule_heat
         self._ambient_sensitivity = self._ambient_sensitivity @ self._A_T + self._B_ambient
         self._initial_sensitivity = self._A @ self._initial_sensitivity

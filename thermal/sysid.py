@@ -23,8 +23,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+import torch
 
-from .network import constant_heat, discretize_zoh, state_space_matrices
+from .heat import constant_heat, motor_heat
+from .network import discretize_zoh, state_space_matrices
 from .params import ThermalEdge, ThermalParams
 
 FIT_GROUPS = ("joule_coeff", "resistances", "capacitances")
@@ -76,7 +78,10 @@ def simulate_motor_temperatures(
     A, B = (t.numpy() for t in discretize_zoh(F, G, dt))
     m, n = params.num_motors, params.num_states
     heat = np.broadcast_to(constant_heat(params).numpy(), (len(ambient), n)).copy()
-    heat[:, :m] += params.joule_coeff * tau_rms**2 + params.friction_torque * np.abs(joint_speed)
+    tau_sq = torch.as_tensor(tau_rms, dtype=torch.float64).square()
+    speed = torch.as_tensor(joint_speed, dtype=torch.float64)
+    motor = motor_heat(tau_sq, speed, joule_coeff=params.joule_coeff, friction_torque=params.friction_torque)
+    heat[:, :m] += motor.numpy()
     forcing = heat @ B[:, :n].T + ambient[:, None] * B[:, n]
     states = np.empty((len(ambient), n))
     x = np.asarray(initial_temperature, dtype=np.float64)

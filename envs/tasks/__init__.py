@@ -40,6 +40,15 @@ class TaskSpec:
 TASKS: Registry[TaskSpec] = Registry("task")
 
 
+def command_ranges(task: str) -> dict[str, list[float]]:
+    """The velocity command ranges that ``task``'s files train on (its ``[env.commands]`` over the defaults),
+    as :attr:`~legged_thermal.envs.config.CommandConfig.ranges` gives them."""
+    from legged_thermal.config import build
+    from legged_thermal.envs.config import TaskConfig
+
+    return build(TaskConfig, TASKS.get(task).files(), []).env.commands.ranges
+
+
 def register_task(name: str, description: str, extends: str = "") -> TaskSpec:
     """Register the task ``name`` whose TOML file ``<name>.toml`` lies beside this module."""
     spec = TaskSpec(name=name, toml=TASK_DIR / f"{name}.toml", description=description, extends=extends)

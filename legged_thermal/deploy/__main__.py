@@ -7,10 +7,12 @@ The controller reads the robot's low-level state, builds the observation from ``
 scales, history order and joint order, mapped to the robot's), runs ``policy.pt`` (or ``policy.onnx``
 with ``--runtime onnx``) every control period (50 Hz), and sends joint targets with ``policy.json``'s kp
 and kd at the low-level rate (500 Hz). Before the policy starts it stands the robot up from where it lies;
-it goes to damping mode on a stalled policy or state, a fall, a motor near T_max, a joint too fast, Ctrl-C
-and at the end. With ``--governor`` the thermal governor scales the command so that no motor reaches the
-overheat threshold, and lies the robot down to cool when slowing is not enough (docs/DEPLOY.md).
-``--robot a1`` needs the SDK's Python wrapper ``robot_interface`` (docs/DEPLOY.md).
+it goes to damping mode on a stalled policy or state, a fall, a motor near T_max, a joint too fast or past
+its range, too much motor power, Ctrl-C and at the end. Gains the SDK's wire cannot carry are refused; the
+command is held to the policy's trained ranges. With ``--governor`` the thermal governor scales the
+command so that no motor reaches the overheat threshold, and lies the robot down to cool when slowing is
+not enough (docs/DEPLOY.md). ``--robot a1`` needs the SDK's Python wrapper ``robot_interface``
+(``scripts/build_a1_sdk.sh``, docs/DEPLOY.md).
 The run is logged to MCAP with play.py's channels (``--mcap``). Settings: ``--config FILE.toml`` and
 ``--set safety.max_tilt_deg=45`` (legged_thermal/deploy/config.py).
 """
@@ -27,6 +29,7 @@ ROBOTS = ("a1", "sim")
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from legged_thermal.cli import (
+        POLICY_HELP,
         ArgumentParser,
         add_governor_arguments,
         finite_float,
@@ -35,7 +38,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     from legged_thermal.deploy.commands import SOURCES
     from legged_thermal.deploy.inference import RUNTIMES
-    from legged_thermal.eval.scenario import POLICY_HELP
 
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", help=POLICY_HELP + "; or the folder of policy.pt")
@@ -82,11 +84,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     import numpy as np
 
-    from legged_thermal.cli import governor_config
+    from legged_thermal.cli import policy_path
     from legged_thermal.deploy.session import connect_a1, connect_emulator, run_policy
-    from legged_thermal.eval.scenario import policy_path
     from legged_thermal.interrupts import interrupt_on_sigterm
     from legged_thermal.learning.export import read_policy_spec
+    from legged_thermal.thermal.governor import governor_config
 
     config = build_config(args)
     source = policy_path(args.policy)

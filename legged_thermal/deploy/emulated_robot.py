@@ -2,9 +2,9 @@
 a lossy network, for :mod:`legged_thermal.deploy.emulator` (the ``robot_interface`` stand-in).
 
 The robot is the one of the sim-to-sim check (:mod:`legged_thermal.eval.sim2sim`): the task config of the
-policy's task with the evaluation scenario (:func:`~legged_thermal.eval.scenario.scenario_overrides`:
+policy's task with the evaluation scenario (:func:`~legged_thermal.scenario.config.scenario_overrides`:
 payload, ambient and initial temperature, randomisation off) and ``policy.json``'s physics step and torque
-limit (:func:`~legged_thermal.eval.sim2sim.controller_overrides`), on the project's or Menagerie's model,
+limit (:func:`~legged_thermal.scenario.config.controller_overrides`), on the project's or Menagerie's model,
 simulated by :class:`~legged_thermal.sim.mujoco.MujocoA1Sim` one physics step at a time. What differs is
 who closes the loop: each physics step applies the motor law of the latest command that has arrived,
 
@@ -23,7 +23,7 @@ moves only with the controller, so a run is deterministic and as fast as the CPU
 (:meth:`EmulatedA1.start`: a thread keeps simulated time with the wall clock).
 
 With :meth:`EmulatedA1.start_tally`, the ground truth of the run (the robot's true speed and temperatures)
-is kept by the endurance evaluation's own :class:`~legged_thermal.eval.scenario.Tally`, so that the
+is kept by the endurance evaluation's own :class:`~legged_thermal.scenario.tally.Tally`, so that the
 result reads as :func:`legged_thermal.eval.endurance.evaluate`'s.
 """
 
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import heapq
 import itertools
-import math
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -40,13 +39,13 @@ from typing import Any
 import numpy as np
 
 from legged_thermal.config import check_fields
+from legged_thermal.sim.observation import OBSERVATION_TABLE, FirstOrderLag
+from legged_thermal.sim.robot import LYING_POSE
 
 POS_STOP = 2.146e9
 """The SDK's ``PosStopF`` (comm.h): at or above it, a motor has no position loop."""
 VEL_STOP = 16000.0
 """The SDK's ``VelStopF`` (comm.h): at or above it, a motor has no velocity loop."""
-LYING_POSE = np.array([0.0, 1.2, -2.7] * 4)
-"""Joint angles of a robot lying on its belly, legs folded [rad] (the calf at its range's end)."""
 
 
 @dataclass(frozen=True)
@@ -118,7 +117,7 @@ class _Link:
 
 
 class _TallyView:
-    """The attributes of an env that :class:`~legged_thermal.eval.scenario.Tally` reads, of the one robot."""
+    """The attributes of an env that :class:`~legged_thermal.scenario.tally.Tally` reads, of the one robot."""
 
     def __init__(self, robot: EmulatedA1) -> None:
         self.num_envs, self.device = 1, robot.sim.device
@@ -162,8 +161,7 @@ class EmulatedA1:
         from legged_thermal.envs.a1_thermal import make_thermal_network
         from legged_thermal.envs.config import TaskConfig
         from legged_thermal.envs.tasks import TASKS
-        from legged_thermal.eval.scenario import scenario_overrides
-        from legged_thermal.eval.sim2sim import controller_overrides
+        from legged_thermal.scenario.config import controller_overrides, scenario_overrides
         from legged_thermal.sim import make_sim
 
         if start_pose not in ("lying", "standing"):
@@ -190,10 +188,11 @@ class EmulatedA1:
             one, torch.full((1, 12), thermal_cfg.initial_temperature), torch.tensor([thermal_cfg.ambient])
         )
         self.reported_temperature = np.full(12, thermal_cfg.initial_temperature)
-        lag = cfg.env.observations.temperature_lag_s
-        self._lag_alpha = 1.0 if lag <= 0.0 else 1.0 - math.exp(-self.control_period_s / lag)
+        self.temperature_sensor = FirstOrderLag(cfg.env.observations.temperature_lag_s, self.control_period_s)
+        """The lag of the motors' temperature reading, the env's."""
         o = cfg.env.observations
-        self._noise = (o.ang_vel_noise, o.joint_pos_noise, o.joint_vel_noise) if noise and o.noise else None
+        sensed = [OBSERVATION_TABLE.get(name).noise for name in ("base_ang_vel", "joint_pos", "joint_vel")]
+        self._noise = tuple(getattr(o, field) for field in sensed) if noise and o.noise else None
         self.torque_rms = torch.zeros(1, 12)
         """(1, 12) RMS torque of the last control period [N m]."""
         self._tau_sq = np.zeros(12)
@@ -312,9 +311,7 @@ class EmulatedA1:
         self._tau_sq[:] = 0.0
         self._substep = 0
         temperature, _ = self.thermal.step(self.torque_rms, torch.abs(self.sim.joint_vel))
-        self.reported_temperature += self._lag_alpha * (
-            temperature[0].double().numpy() - self.reported_temperature
-        )
+        self.temperature_sensor.update(self.reported_temperature, temperature[0].double().numpy())
         if self.tally is not None:
             self._update_tally()
 
@@ -342,7 +339,7 @@ class EmulatedA1:
         """Drop the robot with folded legs and let it settle on its belly, motors off, for 1.5 s."""
         import torch
 
-        pose = torch.from_numpy(LYING_POSE).float()[None]
+        pose = torch.tensor([LYING_POSE])
         base = torch.tensor([[0.0, 0.0, 0.2]])
         self.sim.reset_envs(self._one, pose, torch.zeros(1, 12), base_pos=base)
         self.sim.set_pd_gain_scale(self._one, torch.zeros(1, 12), torch.full((1, 12), 1.0))
@@ -353,9 +350,9 @@ class EmulatedA1:
     # ------------------------------------------------------------------------------------------ ground truth
 
     def start_tally(self, t_protect: float) -> None:
-        """From now, keep the endurance statistics of the run (:class:`~legged_thermal.eval.scenario.Tally`),
+        """From now, keep the endurance statistics of the run (:class:`~legged_thermal.scenario.tally.Tally`),
         protection at ``t_protect`` [C] on the true temperatures; the tally counts control periods."""
-        from legged_thermal.eval.scenario import Tally
+        from legged_thermal.scenario.tally import Tally
 
         self.tally = Tally(_TallyView(self), replace(self.scenario, num_envs=1), t_protect)
         self._tally_step = 0
@@ -390,7 +387,7 @@ class EmulatedA1:
         self._tally_step += 1
 
     def summary(self) -> dict[str, Any]:
-        """The tally's result (:func:`~legged_thermal.eval.scenario.summarise`)."""
-        from legged_thermal.eval.scenario import summarise
+        """The tally's result (:func:`~legged_thermal.scenario.tally.summarise`)."""
+        from legged_thermal.scenario.tally import summarise
 
         return summarise(self.tally)

@@ -3,7 +3,7 @@
 - ``endurance``: lock-step (deterministic), the endurance scenario of :mod:`legged_thermal.eval.sim2sim`
   (3 kg, 1 m/s, 25 C ambient, 35 C start, Menagerie's model, seed 0), one robot, from lying on the ground
   through the stand-up to ``--minutes`` of policy; the statistics are the endurance evaluation's own
-  (:class:`~legged_thermal.eval.scenario.Tally`, from the policy's start), so they compare key by key with
+  (:class:`~legged_thermal.scenario.tally.Tally`, from the policy's start), so they compare key by key with
   ``python -m legged_thermal.eval.sim2sim --num-envs 1``.
 - ``realtime``: the same in real time for ``--seconds``, with the network's latency, jitter and losses;
   the result adds the loop's timing (median, p99 and maximum of the period).
@@ -28,8 +28,7 @@ MODES = ("endurance", "realtime")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    from legged_thermal.cli import ArgumentParser, non_negative_float, positive_float
-    from legged_thermal.eval.scenario import POLICY_HELP
+    from legged_thermal.cli import POLICY_HELP, ArgumentParser, non_negative_float, positive_float
 
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mode", choices=MODES)
@@ -48,11 +47,11 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     """Run the controller on the emulated robot as ``args`` says; the result (see the module docstring)."""
     import numpy as np
 
+    from legged_thermal.cli import policy_path
     from legged_thermal.config import build, to_dict
     from legged_thermal.deploy.config import DeployConfig
     from legged_thermal.deploy.safety import END, OVERHEAT
     from legged_thermal.deploy.session import connect_emulator, run_policy
-    from legged_thermal.eval.scenario import policy_path
     from legged_thermal.learning.export import read_policy_spec
     from legged_thermal.provenance import run_info
 

@@ -5,9 +5,10 @@ Each control period the controller gives it the motors' temperatures (whole degr
 the motors' estimated torques over the period's low-level states (``tauEst``) and their mean joint speed,
 in the policy's joint order; it returns the factor on the operator's command and says whether the robot
 should lie down (:attr:`RobotGovernor.lying`: the controller then lies it down, damps and stands it up
-again once the governor lets it walk, :mod:`legged_thermal.deploy.controller`). Its thermal network is the
-one of the policy's task (``policy.json``'s ``task``), and its T_max the controller's overheat threshold,
-``t_max_C`` minus ``safety.temperature_margin_C``: the governor acts before that fault would end the run.
+again once the governor lets it walk, :mod:`legged_thermal.deploy.controller`). Its thermal network and
+barrier are those of the policy's task (``policy.json``'s ``task``: its ``env.thermal``), and its T_max the
+controller's overheat threshold, ``t_max_C`` minus ``safety.temperature_margin_C``: the governor acts
+before that fault would end the run.
 """
 
 from __future__ import annotations
@@ -18,29 +19,32 @@ from typing import Any
 import numpy as np
 import torch
 
+from legged_thermal.thermal.cbf import CBFConfig
 from legged_thermal.thermal.governor import LIE, GovernorConfig, RestConfig, ThermalGovernor
+from legged_thermal.thermal.params import ThermalParams
 
 
 class RobotGovernor:
     """The thermal governor of one robot (see the module docstring).
 
     Args:
-        task: The policy's task (``policy.json``'s ``task``), whose thermal network and barrier it uses.
+        params: The thermal network's parameters (the policy's task's).
+        barrier: The task's barrier config, from which gamma_T follows.
         control_period_s: The controller's control period [s].
         t_max_C: The temperature no motor may reach [C].
         config: The governor's parameters.
     """
 
-    def __init__(self, task: str, control_period_s: float, t_max_C: float, config: GovernorConfig) -> None:
-        from legged_thermal.config import build
-        from legged_thermal.envs.a1_thermal import make_thermal_network
-        from legged_thermal.envs.config import TaskConfig
-        from legged_thermal.envs.tasks import TASKS
-
-        thermal_cfg = build(TaskConfig, TASKS.get(task).files(), []).env.thermal
-        network = make_thermal_network(thermal_cfg, 1, "cpu", dt=control_period_s)
-        self.governor = ThermalGovernor(
-            network.params, 1, dt=control_period_s, t_max=t_max_C, gamma_T=network.gamma_T, config=config
+    def __init__(
+        self,
+        params: ThermalParams,
+        barrier: CBFConfig,
+        control_period_s: float,
+        t_max_C: float,
+        config: GovernorConfig,
+    ) -> None:
+        self.governor = ThermalGovernor.for_barrier(
+            params, barrier, 1, dt=control_period_s, t_max=t_max_C, config=config
         )
         self.rest: RestConfig = config.rest
         """How the controller lies the robot down and stands it up again."""
@@ -73,13 +77,17 @@ def robot_governor(policy: str | Path, safety: Any, config: GovernorConfig) -> R
     Raises:
         FileNotFoundError, InputError: ``policy.pt`` or ``policy.json`` missing or not a policy's spec.
     """
+    from legged_thermal.config import build
     from legged_thermal.deploy.observation import load_deploy_spec
+    from legged_thermal.envs.config import ThermalEnvConfig
+    from legged_thermal.envs.tasks import TASKS
     from legged_thermal.learning.export import read_policy_spec
 
     _, spec = load_deploy_spec(policy)
     task = read_policy_spec(policy)[1].get("task", "a1_thermal")
+    thermal = build(ThermalEnvConfig, TASKS.get(task).files(), section="env.thermal")
     t_max = spec.t_max_C - safety.temperature_margin_C
-    return RobotGovernor(task, spec.control_period_s, t_max, config)
+    return RobotGovernor(thermal.load_params(), thermal.barrier, spec.control_period_s, t_max, config)
 
 
 __all__ = ["RobotGovernor", "robot_governor"]

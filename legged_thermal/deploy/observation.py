@@ -5,8 +5,10 @@ order, their offsets and scales, the history length and order, the joint names a
 action scale and clip, the PD gains, the control period, the torque limit and T_max); anything missing,
 of the wrong size or unknown is an :class:`~legged_thermal.errors.InputError` naming the key.
 :class:`ObservationBuilder` turns a :class:`RobotState` (in the robot's joint order) into the policy's input
-``obs_history`` (in the policy's joint order): o_t = (x - offset) * scale per entry, the newest frame first
-(or last, as ``history_order`` says), a new run's history filled with its first frame, as in training.
+``obs_history`` (in the policy's joint order): o_t of the observation table
+(:data:`~legged_thermal.sim.observation.OBSERVATION_TABLE`, each block read by its :data:`ROBOT_READERS`
+entry), the newest frame first (or last, as ``history_order`` says), a new run's history filled with its
+first frame, as in training.
 
 The robot's joint order is the SDK's (``FR_0..RL_2``: FR hip, thigh, calf, then FL, RR, RL); a policy's
 joints are matched to it by name (``FR_hip`` is ``FR_0``), so a policy with its joints in another order
@@ -16,6 +18,7 @@ runs unchanged. Light to import: numpy only.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,21 +26,13 @@ from typing import Any
 import numpy as np
 
 from legged_thermal.errors import InputError
+from legged_thermal.sim.observation import OBSERVATION_TABLE, quantise
+from legged_thermal.sim.robot import JOINT_NAMES
 
-ROBOT_JOINTS = tuple(f"{leg}_{part}" for leg in ("FR", "FL", "RR", "RL") for part in ("hip", "thigh", "calf"))
+ROBOT_JOINTS = tuple(JOINT_NAMES)
 """The robot's 12 joints in its own (the SDK's) order: index k is the SDK's ``motorCmd[k]``."""
 SDK_JOINT_NAMES = tuple(f"{leg}_{k}" for leg in ("FR", "FL", "RR", "RL") for k in range(3))
 """The SDK's names of the same joints (``FR_0`` = FR hip, ``FR_1`` thigh, ``FR_2`` calf)."""
-BLOCK_SIZES = {
-    "command": 3,
-    "base_ang_vel": 3,
-    "projected_gravity": 3,
-    "joint_pos": 12,
-    "joint_vel": 12,
-    "motor_temperature": 12,
-    "last_action": 12,
-}
-"""The observation blocks a controller can build, and their sizes."""
 HISTORY_ORDERS = ("newest_first", "oldest_first")
 NUMBER_KEYS = ("action_scale", "action_clip", "kp", "kd", "control_period_s", "torque_limit_Nm", "t_max_C")
 
@@ -95,7 +90,8 @@ class DeploySpec:
     control_period_s: float
     torque_limit_Nm: float
     t_max_C: float
-    temperature_quantum_C: float
+    quanta: dict[str, float]
+    """Each quantised block's resolution (0: none), from ``policy.json`` (``temperature_quantum_C``)."""
     robot_index: np.ndarray
     """(12,) int: the robot's index (:data:`ROBOT_JOINTS`) of each policy joint."""
 
@@ -154,12 +150,12 @@ class DeploySpec:
         blocks = []
         for item in spec["obs_layout"]:
             name, size = item.get("name"), item.get("size")
-            if name not in BLOCK_SIZES:
-                raise fail(
-                    f"obs_layout block {name!r} is unknown; expected blocks of {', '.join(BLOCK_SIZES)}"
-                )
-            if size != BLOCK_SIZES[name]:
-                raise fail(f"obs_layout block {name!r} has size {size!r}; expected {BLOCK_SIZES[name]}")
+            block = OBSERVATION_TABLE.get(name)
+            if block is None:
+                known = ", ".join(OBSERVATION_TABLE.names())
+                raise fail(f"obs_layout block {name!r} is unknown; expected blocks of {known}")
+            if size != block.size:
+                raise fail(f"obs_layout block {name!r} has size {size!r}; expected {block.size}")
             blocks.append((name, size))
         frame_dim = sum(size for _, size in blocks)
         if spec.get("obs_frame_dim", frame_dim) != frame_dim:
@@ -197,7 +193,11 @@ class DeploySpec:
             history_order=order,
             joint_names=names,
             default_joint_pos=default,
-            temperature_quantum_C=float(spec.get("temperature_quantum_C", 0.0)),
+            quanta={
+                name: float(spec.get(OBSERVATION_TABLE.get(name).spec_quantum_key, 0.0))
+                for name, _ in blocks
+                if OBSERVATION_TABLE.get(name).quantum
+            },
             robot_index=np.array([ROBOT_JOINTS.index(name) for name in names]),
             **numbers,
         )
@@ -216,6 +216,35 @@ def load_deploy_spec(policy: str | Path) -> tuple[Path, DeploySpec]:
     return path, DeploySpec.from_json(spec, path.with_name("policy.json"))
 
 
+@dataclass(frozen=True)
+class Reading:
+    """What a controller reads o_t from at one control period."""
+
+    state: RobotState
+    command: np.ndarray
+    """(3,) v_x, v_y [m/s], yaw rate [rad/s]."""
+    last_action: np.ndarray
+    """(12,) the policy's previous action (policy order; zeros before the first)."""
+    robot_index: np.ndarray
+    """(12,) int: the robot's index of each policy joint."""
+
+    def joints(self, robot_values: np.ndarray) -> np.ndarray:
+        """(12,) values in the robot's joint order, in the policy's."""
+        return np.asarray(robot_values, dtype=float)[self.robot_index]
+
+
+ROBOT_READERS: dict[str, Callable[[Reading], np.ndarray]] = {
+    "command": lambda r: r.command,
+    "base_ang_vel": lambda r: r.state.gyroscope,
+    "projected_gravity": lambda r: projected_gravity(r.state.quaternion_wxyz),
+    "joint_pos": lambda r: r.joints(r.state.joint_pos),
+    "joint_vel": lambda r: r.joints(r.state.joint_vel),
+    "motor_temperature": lambda r: r.joints(r.state.motor_temperature),
+    "last_action": lambda r: r.last_action,
+}
+"""Each block's raw reading (size,) in physical units, policy joint order, before the block's quantum."""
+
+
 class ObservationBuilder:
     """The policy's ``obs_history`` (obs_dim,) from robot states; see the module docstring.
 
@@ -224,7 +253,13 @@ class ObservationBuilder:
     """
 
     def __init__(self, spec: DeploySpec) -> None:
+        missing = [name for name, _ in spec.blocks if name not in ROBOT_READERS]
+        if missing:
+            raise KeyError(f"observation blocks {missing} have no robot reader in ROBOT_READERS")
         self.spec = spec
+        bound = OBSERVATION_TABLE.clip_bounds([name for name, _ in spec.blocks])
+        self._clip = None if bound is None else np.array(bound)
+        """(frame_dim,) bound on the scaled entries, or None."""
         self._history: list[np.ndarray] = []
         """Frames, newest first."""
 
@@ -241,21 +276,13 @@ class ObservationBuilder:
             last_action: (12,) the policy's previous action (policy order; zeros before the first).
         """
         spec = self.spec
-        robot = spec.robot_index
-        temperature = np.asarray(state.motor_temperature, dtype=float)[robot]
-        if spec.temperature_quantum_C > 0.0:
-            temperature = np.round(temperature / spec.temperature_quantum_C) * spec.temperature_quantum_C
-        raw = {
-            "command": command,
-            "base_ang_vel": state.gyroscope,
-            "projected_gravity": projected_gravity(state.quaternion_wxyz),
-            "joint_pos": np.asarray(state.joint_pos, dtype=float)[robot],
-            "joint_vel": np.asarray(state.joint_vel, dtype=float)[robot],
-            "motor_temperature": temperature,
-            "last_action": last_action,
-        }
-        x = np.concatenate([np.asarray(raw[name], dtype=float) for name, _ in spec.blocks])
-        return (x - spec.offset) * spec.scale
+        reading = Reading(state, command, last_action, spec.robot_index)
+        raw = [
+            quantise(np.asarray(ROBOT_READERS[name](reading), dtype=float), spec.quanta.get(name, 0.0))
+            for name, _ in spec.blocks
+        ]
+        frame = (np.concatenate(raw) - spec.offset) * spec.scale
+        return frame if self._clip is None else np.clip(frame, -self._clip, self._clip)
 
     def update(self, state: RobotState, command: np.ndarray, last_action: np.ndarray) -> np.ndarray:
         """Add the frame of ``state`` to the history; returns ``obs_history`` (obs_dim,) float32."""

@@ -40,17 +40,13 @@ class RobotConnection:
 
 
 def connect_a1(config: DeployConfig) -> RobotConnection:
-    """The A1 through the SDK's ``robot_interface`` (:class:`SdkMissingError` without it)."""
-    from legged_thermal.deploy.transport import import_sdk
+    """The A1 through the SDK's ``robot_interface``: :class:`SdkMissingError` without it or for another
+    SDK's module, :class:`NoRouteError` for an address this computer cannot reach."""
+    from legged_thermal.deploy.transport import check_route, import_sdk
 
     sdk, net = import_sdk(), config.network
-    link = RobotLink(
-        sdk,
-        robot_ip=net.robot_ip,
-        robot_port=net.robot_port,
-        local_port=net.local_port,
-        power_level=config.safety.power_level,
-    )
+    check_route(net.robot_ip, net.robot_port)
+    link = RobotLink(sdk, robot_ip=net.robot_ip, robot_port=net.robot_port, local_port=net.local_port)
     return RobotConnection(link, RealTimeClock())
 
 
@@ -68,7 +64,7 @@ def connect_emulator(
     """
     from legged_thermal.deploy import emulator
     from legged_thermal.deploy.emulated_robot import EmulatedA1, NetworkFaults
-    from legged_thermal.eval.scenario import Scenario
+    from legged_thermal.scenario.config import Scenario
 
     e = config.emulator
     scenario = Scenario(
@@ -86,7 +82,7 @@ def connect_emulator(
         raw_spec, scenario, faults=faults, start_pose=e.start_pose, noise=e.noise, answers=answers
     )
     emulator.serve(robot, lockstep_tick_s=1.0 / config.lowlevel_hz if e.lockstep else None)
-    link = RobotLink(emulator, robot_ip=emulator.ROBOT_IP, power_level=config.safety.power_level)
+    link = RobotLink(emulator, robot_ip=emulator.ROBOT_IP)
     if e.lockstep:
         return RobotConnection(link, LockStepClock(robot), robot)
     # The robot's thread and the controller share the interpreter: hand over within 0.5 ms (Python's
@@ -112,18 +108,29 @@ def run_policy(
 ) -> RunReport:
     """Load the policy of ``policy_path`` and run it on the connected robot (:class:`Controller`).
 
-    A policy or ``policy.json`` that cannot be run, and a robot that does not answer, are
-    :class:`~legged_thermal.errors.InputError`; either way the robot gets damping commands first.
+    A policy or ``policy.json`` that cannot be run (gains or a torque limit the A1 cannot take included:
+    :func:`~legged_thermal.deploy.safety.check_gains`), and a robot that does not answer, are
+    :class:`~legged_thermal.errors.InputError`; either way the robot gets damping commands first. The
+    command is held to the policy's trained ranges (:class:`~legged_thermal.deploy.commands.ClampedCommand`).
     """
-    from legged_thermal.deploy.commands import make_command_source
+    from legged_thermal.cli import warn
+    from legged_thermal.deploy.commands import ClampedCommand, CommandRanges, make_command_source
     from legged_thermal.deploy.inference import load_policy_function
     from legged_thermal.deploy.observation import load_deploy_spec
-    from legged_thermal.deploy.safety import NO_ROBOT
+    from legged_thermal.deploy.safety import NO_ROBOT, check_gains
+    from legged_thermal.learning.export import read_policy_spec
 
     try:
         policy_pt, spec = load_deploy_spec(policy_path)
+        source = str(policy_pt.with_name("policy.json"))
+        check_gains(
+            kp=spec.kp, kd=spec.kd, torque_limit_Nm=spec.torque_limit_Nm, config=config.safety, source=source
+        )
+        ranges, note = CommandRanges.from_policy(read_policy_spec(policy_pt)[1], source)
+        if note is not None:
+            warn(note)
         policy = load_policy_function(policy_pt, runtime, spec.obs_dim)
-        commands = make_command_source(command_source, command)
+        commands = ClampedCommand(make_command_source(command_source, command), ranges, command, say=warn)
     except BAD_INPUT_ERRORS:
         hold_damping(connection.link, connection.clock, config)
         raise
@@ -145,6 +152,7 @@ def run_policy(
 
             info = run_info("cpu", config.emulator.seed, policy=str(policy_pt))
             controller.telemetry = telemetry = DeployTelemetry(mcap, spec, info)
+            commands.attach_log(lambda line: telemetry.log_event(connection.clock.now(), "command", line))
     except BAD_INPUT_ERRORS:
         commands.close()
         hold_damping(connection.link, connection.clock, config)

@@ -3,10 +3,12 @@ env 0) with what the robot measures, and the controller's own:
 
 - ``/env0/...``: the joints (angle, speed, the motors' torque estimate, the target sent), the motors'
   reported temperatures (``dTdt_K_per_min`` over the last second, ``overheat`` at the safety layer's
-  limit), the trunk's orientation (IMU) and angular velocity, the command, the feet's force sensors
-  (vertical); what the robot cannot measure (its position, linear velocity, link poses) is null.
+  limit), the trunk's orientation (IMU) and angular velocity, the command; what the robot cannot measure
+  (its position, linear velocity, link poses, the feet's contact force in newtons) is null.
 - ``/deploy/status`` (Scalars), every control period: loop period and inference time [ms], age of the
-  state [ms], the governor's command scale.
+  state [ms], the governor's command scale, and the feet's force sensors as the SDK reports them
+  (``LowState.footForce``: raw int16 counts of each foot's sensor, uncalibrated, not newtons:
+  ``foot_force_raw_FR`` ... ``_RL``).
 - ``/deploy/event`` (legged_thermal.DeployEvent): each phase as it begins, the reason with ``damping``.
 
 Stamped with the controller's clock from the start of the run; flushed every second and on exit
@@ -27,6 +29,8 @@ EVENT_SCHEMA = {
     "type": "object",
     "properties": {"phase": {"type": "string"}, "reason": {"type": "string"}},
 }
+FEET = ("FR", "FL", "RR", "RL")
+"""The SDK's order of ``footForce``."""
 WINDOW_S = 1.0
 """Span of the temperature rate [s]."""
 
@@ -79,9 +83,9 @@ class DeployTelemetry:
         rate = (temperature - old) / (t - t_old) * 60.0 if t > t_old else np.full(12, np.nan)
         w, x, y, z = state.quaternion_wxyz
         unknown3 = np.full((1, 3), np.nan)
-        foot = np.zeros((1, 4, 3))
-        foot_force = getattr(controller.link.state, "footForce", None)
-        foot[0, :, 2] = foot_force[:4] if foot_force is not None else np.nan
+        foot = np.full((1, 4, 3), np.nan)  # the A1 measures no contact force in newtons
+        raw = getattr(controller.link.state, "footForce", None)
+        foot_raw = [float(v) for v in raw[:4]] if raw is not None else [float("nan")] * 4
         limit = controller.monitor.temperature_limit_C
         snapshot = {
             "joint_pos": state.joint_pos[robot][None],
@@ -112,5 +116,6 @@ class DeployTelemetry:
                 "inference_ms": controller.report.inference_s[-1] * 1e3,
                 "state_age_ms": (clock_s - controller.state_time) * 1e3,
                 "command_scale": controller.command_scale,
+                **{f"foot_force_raw_{leg}": v for leg, v in zip(FEET, foot_raw, strict=True)},
             },
         )

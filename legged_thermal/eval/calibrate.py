@@ -29,12 +29,14 @@ from legged_thermal.cli import (
     device_name,
     finite_float,
     non_negative_float,
+    policy_path,
     positive_float,
     positive_int,
     run_main,
 )
-from legged_thermal.eval.scenario import Scenario, load_policy_for_eval, policy_path, rollout
+from legged_thermal.eval.scenario import load_policy_for_eval, rollout
 from legged_thermal.progress import SimProgress, add_quiet_argument
+from legged_thermal.scenario.config import Scenario
 
 DEFAULT_GRID = tuple(float(k) for k in np.geomspace(0.1, 4.0, 48))
 """Joule coefficients tried [W/Nm^2]."""

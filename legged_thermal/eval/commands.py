@@ -9,7 +9,8 @@ not recorded in ``policy.json``) and the paper's, so the table shows what the na
 Each command is the endurance scenario (:mod:`legged_thermal.eval.endurance`: 3 kg on the back, flat
 ground, the motors from 35 C with overheat protection at the policy's T_max, a fall ends a robot's run)
 with that constant command, for ``--seconds`` (20) after the 3 s warm-up over ``--num-envs`` (16)
-robots; the controller is set from ``policy.json`` (:func:`legged_thermal.eval.sim2sim.controller_overrides`).
+robots; the controller is set from ``policy.json``
+(:func:`legged_thermal.scenario.config.controller_overrides`).
 
 Per command: falls, and per axis the tracking error (mean |command - the 1 s moving average| of v_x and
 v_y in the trunk frame [m/s] and of the yaw rate [rad/s], over the time each robot walked after the
@@ -38,8 +39,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from legged_thermal.eval.scenario import WINDOW_STEPS, Scenario
 from legged_thermal.eval.tables import run_rows, table_parser
+from legged_thermal.scenario.config import Scenario
+from legged_thermal.scenario.tally import WINDOW_STEPS
 
 if TYPE_CHECKING:
     from legged_thermal.progress import SimProgress
@@ -161,13 +163,13 @@ def track(
 ) -> tuple[Any, Any, Any]:
     """Run ``policy`` in ``env`` for ``scenario`` with the endurance tally (a fall or protection at
     ``t_protect`` [C] stops a robot; ``progress`` gets the steps): (the
-    :class:`~legged_thermal.eval.scenario.Tally`, the trace and walking of :func:`tracking` over the steps
+    :class:`~legged_thermal.scenario.tally.Tally`, the trace and walking of :func:`tracking` over the steps
     run)."""
     import torch
 
-    from legged_thermal.eval.scenario import Tally, rollout
+    from legged_thermal.eval.scenario import make_tally, rollout
 
-    tally = Tally(env, scenario, t_protect)
+    tally = make_tally(env, scenario, t_protect)
     trace = torch.zeros(tally.num_steps, env.num_envs, 3, dtype=torch.float64, device=env.device)
     walking = torch.zeros(tally.num_steps, env.num_envs, dtype=torch.bool, device=env.device)
     done = 0
@@ -203,8 +205,9 @@ def run_command(
     controller) in ``base`` with that command on ``device``; ``ranges``: ``training`` and ``paper`` command
     ranges. An error while building or running it becomes the row's ``error``, with null statistics."""
     from legged_thermal.cli import one_line
-    from legged_thermal.eval.scenario import curve, load_policy_for_eval
-    from legged_thermal.eval.sim2sim import controller_overrides
+    from legged_thermal.eval.scenario import load_policy_for_eval
+    from legged_thermal.scenario.config import controller_overrides
+    from legged_thermal.scenario.tally import curve
 
     row: dict[str, Any] = {"command": command.name, "description": command.description}
     row["velocity"] = list(command.velocity)
@@ -268,13 +271,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from legged_thermal.cli import governor_config
+    from legged_thermal.cli import policy_path
     from legged_thermal.device import default_device
-    from legged_thermal.eval.scenario import policy_path
     from legged_thermal.interrupts import interrupt_on_sigterm
     from legged_thermal.learning.export import read_policy_spec
     from legged_thermal.provenance import run_info
     from legged_thermal.sim import default_backend
+    from legged_thermal.thermal.governor import governor_config
 
     governor = governor_config(args)
     source, spec = read_policy_spec(policy_path(args.policy))

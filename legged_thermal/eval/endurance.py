@@ -8,7 +8,7 @@ it too. The statistics are taken over the time each robot was walking.
     python -m legged_thermal.eval.endurance --policy resources/policies/a1_thermal/policy.pt --json
 
 The last line of ``--json`` output is one JSON object: the statistics of
-:func:`legged_thermal.eval.scenario.summarise` and the run's policy, backend, scenario, wall time and
+:func:`legged_thermal.scenario.tally.summarise` and the run's policy, backend, scenario, wall time and
 provenance (``run_info``); :func:`evaluate` is that run, for :mod:`legged_thermal.eval.sim2sim` too.
 """
 
@@ -20,13 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from legged_thermal.eval.scenario import (
-    POLICY_HELP,
-    TERRAINS,
-    THERMAL_SCALES,
-    Scenario,
-    policy_path,
-)
+from legged_thermal.cli import POLICY_HELP, policy_path
+from legged_thermal.scenario.config import TERRAINS, THERMAL_SCALES, Scenario
 from legged_thermal.sim import default_backend
 
 
@@ -126,9 +121,9 @@ def evaluate(
             is a terminal.
 
     Returns:
-        The statistics of :func:`legged_thermal.eval.scenario.summarise` and the run's ``wall_s``,
+        The statistics of :func:`legged_thermal.scenario.tally.summarise` and the run's ``wall_s``,
         ``policy``, ``backend``, ``scenario`` (payload, ambient, initial temperature, terrain, robot, the
-        thermal scalings of :data:`~legged_thermal.eval.scenario.THERMAL_SCALES` and the Joule coefficient
+        thermal scalings of :data:`~legged_thermal.scenario.config.THERMAL_SCALES` and the Joule coefficient
         ``joule_coeff`` [W/(N m)^2] they give) and ``run_info``.
     """
     from legged_thermal.eval.scenario import load_policy_for_eval, open_telemetry, run
@@ -215,9 +210,9 @@ def print_result(result: dict[str, Any], *, as_json: bool) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from legged_thermal.cli import governor_config
     from legged_thermal.device import default_device
     from legged_thermal.interrupts import interrupt_on_sigterm
+    from legged_thermal.thermal.governor import governor_config
 
     governor = governor_config(args)
     interrupt_on_sigterm()

@@ -1,6 +1,6 @@
 """The thermal governor in an evaluation: between the scenario's command and the policy, every step.
 
-A :class:`GovernedCommand` belongs to a :class:`~legged_thermal.eval.scenario.Tally` whose scenario has a
+A :class:`GovernedCommand` belongs to a :class:`~legged_thermal.scenario.tally.Tally` whose scenario has a
 ``governor`` (``--governor`` of the evaluation tools): after each control step it gives the
 :class:`~legged_thermal.thermal.governor.ThermalGovernor` the robots' readings
 (:meth:`~legged_thermal.envs.a1_thermal.A1ThermalEnv.measured_temperature`: lagged, in whole degrees), RMS

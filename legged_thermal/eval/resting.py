@@ -6,10 +6,11 @@ joints (damping: the PD law's torque is -kd qd, the robot rests on its belly and
 governor lets it walk again, the targets move to the default pose over ``rest.stand_s`` and are held for
 ``rest.hold_s``; then the policy has the joints again. The targets reach the env as actions,
 ``(target - default) / action_scale``, so the env's PD law and torque limit apply as to the policy's, with
-the controller's stand-up gains while the joints move (``SafetyConfig.stand_kp``, ``stand_kd``: at the
-policy's kp 20 the robot with 3 kg stands up short of the pose, its thighs on the ground) and the nominal
-gains otherwise (an evaluation's env draws no PD gain factors). Meanwhile the env's ``resting`` mask is set,
-so that the trunk on the ground does not end the episode; a tilt still does (a fall).
+the controller's stand-up gains while the joints move (the A1's,
+:data:`~legged_thermal.sim.robot.STAND_UP_KP` and ``STAND_UP_KD``: at the policy's kp 20 the robot with 3 kg
+stands up short of the pose, its thighs on the ground) and the nominal gains otherwise (an evaluation's env
+draws no PD gain factors). Meanwhile the env's ``resting`` mask is set, so that the trunk on the ground does
+not end the episode; a tilt still does (a fall).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import Any
 
 import torch
 
-from legged_thermal.deploy.safety import SafetyConfig
+from legged_thermal.sim.robot import STAND_UP_KD, STAND_UP_KP
 from legged_thermal.thermal.governor import RestConfig
 
 POLICY, LIE_DOWN, REST, STAND_UP = 0, 1, 2, 3
@@ -31,10 +32,13 @@ class RestPostures:
     Args:
         env: The :class:`~legged_thermal.envs.a1_thermal.A1ThermalEnv`.
         config: How to lie down and stand up.
-        safety: Where the stand-up gains come from (the controller's).
+        stand_kp: PD stiffness while the joints move to a pose [N m/rad]; 0 = the env's kp.
+        stand_kd: PD damping while the joints move to a pose [N m s/rad]; 0 = the env's kd.
     """
 
-    def __init__(self, env: Any, config: RestConfig, safety: SafetyConfig | None = None) -> None:
+    def __init__(
+        self, env: Any, config: RestConfig, *, stand_kp: float = STAND_UP_KP, stand_kd: float = STAND_UP_KD
+    ) -> None:
         self.env, n, dev = env, env.num_envs, env.device
         self.phase = torch.full((n,), POLICY, dtype=torch.long, device=dev)
         self.steps = torch.zeros(n, dtype=torch.long, device=dev)
@@ -48,11 +52,8 @@ class RestPostures:
         self.hold_steps = round(config.hold_s / env.dt)
         self.rests = torch.zeros(n, dtype=torch.long, device=dev)
         """How often each robot lay down."""
-        sim, safety = env.cfg.sim, safety or SafetyConfig()
-        self.gain_scales = (
-            (safety.stand_kp / sim.kp if safety.stand_kp else 1.0),
-            (safety.stand_kd / sim.kd if safety.stand_kd else 1.0),
-        )
+        sim = env.cfg.sim
+        self.gain_scales = (stand_kp / sim.kp if stand_kp else 1.0, stand_kd / sim.kd if stand_kd else 1.0)
         """Factors on the env's kp and kd while the joints move to a pose [-]."""
 
     def update(self, lie: torch.Tensor, restarted: torch.Tensor) -> None:

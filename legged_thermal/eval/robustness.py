@@ -5,7 +5,7 @@ the back, overheat protection at the policy's T_max, a fall ends a robot's run) 
 over ``--num-envs`` (16) robots, with one thing changed (:data:`CONDITIONS`): rough ground, joint
 friction and damping, weaker motors, latency, payload, lateral pushes, or the independent A1 model of
 :mod:`legged_thermal.eval.sim2sim`. The controller is set from ``policy.json`` in every condition
-(:func:`legged_thermal.eval.sim2sim.controller_overrides`).
+(:func:`legged_thermal.scenario.config.controller_overrides`).
 
 Pushes: a lateral force of ``push_N`` on the trunk's centre of mass, along the trunk's left axis in the
 horizontal plane, for :data:`PUSH_DURATION_S` every :data:`PUSH_PERIOD_S` from :data:`PUSH_START_S` on,
@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from legged_thermal.eval.scenario import Scenario
 from legged_thermal.eval.tables import run_rows, table_parser
+from legged_thermal.scenario.config import Scenario
 
 if TYPE_CHECKING:
     from legged_thermal.progress import SimProgress
@@ -57,7 +57,7 @@ class Condition:
     description: str
     """What it changes, in words."""
     scenario: dict[str, Any] = field(default_factory=dict)
-    """:class:`~legged_thermal.eval.scenario.Scenario` fields that differ (payload, terrain, robot,
+    """:class:`~legged_thermal.scenario.config.Scenario` fields that differ (payload, terrain, robot,
     backend)."""
     overrides: tuple[str, ...] = ()
     """Task config overrides (``--set`` strings)."""
@@ -171,7 +171,7 @@ def condition_env(
     sets the controller) in ``base`` changed by the condition, its settings applied. A plain-MuJoCo
     condition runs on the CPU whatever ``device``."""
     from legged_thermal.eval.scenario import load_policy_for_eval
-    from legged_thermal.eval.sim2sim import controller_overrides
+    from legged_thermal.scenario.config import controller_overrides
 
     scenario = dataclasses.replace(base, **condition.scenario)
     device = "cpu" if scenario.backend == "mujoco" else device
@@ -259,8 +259,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from legged_thermal.cli import policy_path
     from legged_thermal.device import default_device
-    from legged_thermal.eval.scenario import policy_path
     from legged_thermal.interrupts import interrupt_on_sigterm
     from legged_thermal.learning.export import read_policy_spec
     from legged_thermal.provenance import run_info

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from legged_thermal import cli
-from legged_thermal.eval.scenario import Scenario
+from legged_thermal.scenario.config import Scenario
 
 HEADER_PX = 72
 """Height of a panel's header [px]; with the default 360 px render a panel is 432 px, 27 blocks of 16."""
@@ -152,7 +152,7 @@ class _Robot:
 
     def __init__(self, source: Path, label: str, scenario: Scenario, size: tuple[int, int]) -> None:
         from legged_thermal.errors import InputError
-        from legged_thermal.eval.scenario import Tally, load_policy_for_eval
+        from legged_thermal.eval.scenario import load_policy_for_eval, make_tally
         from legged_thermal.eval.video import FrameRenderer
         from legged_thermal.sim.robot import robot_mjcf_path
 
@@ -160,7 +160,7 @@ class _Robot:
         self.label, self.t_max_C, ambient = label, float(spec["t_max_C"]), scenario.ambient
         if not self.t_max_C > ambient:
             raise InputError(f"--ambient {ambient:g} C: expected below {label}'s T_max {self.t_max_C:g} C")
-        self.tally = Tally(self.env, scenario, self.t_max_C)
+        self.tally = make_tally(self.env, scenario, self.t_max_C)
         self.renderer = FrameRenderer(
             mjcf_path=robot_mjcf_path(scenario.robot),
             joint_names=self.env.sim.joint_names,
@@ -209,7 +209,7 @@ class _Robot:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from legged_thermal.eval.scenario import policy_path
+    from legged_thermal.cli import policy_path
     from legged_thermal.eval.video import VideoUnavailableError, check_available, prefer_headless_gl
     from legged_thermal.interrupts import interrupt_on_sigterm
 

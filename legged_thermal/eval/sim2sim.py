@@ -9,8 +9,9 @@ derivative term, the joint damping, replaced by the controller of ``policy.json`
 
 The robot is driven by ``policy.json`` alone, as a user with only the export would drive it:
 
-- the controller, from its entries (:func:`controller_overrides`): the PD gains, torque limit, physics
-  step and control period, and ``joint_pos = default_joint_pos + action_scale * action``;
+- the controller, from its entries (:func:`~legged_thermal.scenario.config.controller_overrides`): the
+  PD gains, torque limit, physics step and control period, and
+  ``joint_pos = default_joint_pos + action_scale * action``;
 - the observations are the env's, and must be what ``policy.json`` describes: joint names and order,
   default pose, layout, offsets, scales and history (checked on loading; a difference is an error);
 - the model's joints are matched to ``policy.json``'s ``joint_names`` by name (``FR_hip_joint`` is
@@ -26,34 +27,12 @@ The last line of ``--json`` output is one JSON object: the endurance result
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
-from legged_thermal.eval.scenario import POLICY_HELP
+from legged_thermal.cli import POLICY_HELP
+from legged_thermal.scenario.config import controller_overrides
 
 ROBOT = "a1_menagerie"
 """The independent model (``SimConfig.robot``)."""
-
-
-def controller_overrides(spec: dict[str, Any]) -> list[str]:
-    """Task config overrides that set the controller from a ``policy.json`` spec.
-
-    Args:
-        spec: The spec of :func:`legged_thermal.learning.export.read_policy_spec`.
-
-    Returns:
-        ``--set`` strings: PD gains, torque limit, physics step, substeps per control period, action
-        scale and clip.
-    """
-    decimation = round(spec["control_period_s"] / spec["sim_dt_s"])
-    return [
-        f"sim.kp={spec['kp']!r}",
-        f"sim.kd={spec['kd']!r}",
-        f"sim.torque_limit={spec['torque_limit_Nm']!r}",
-        f"sim.sim_dt={spec['sim_dt_s']!r}",
-        f"sim.decimation={decimation}",
-        f"env.action_scale={spec['action_scale']!r}",
-        f"env.action_clip={spec['action_clip']!r}",
-    ]
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -80,13 +59,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from legged_thermal.cli import governor_config
+    from legged_thermal.cli import policy_path
     from legged_thermal.eval.endurance import evaluate, print_result
-    from legged_thermal.eval.scenario import Scenario, policy_path
     from legged_thermal.interrupts import interrupt_on_sigterm
     from legged_thermal.learning.export import read_policy_spec
     from legged_thermal.resources import resource_path
+    from legged_thermal.scenario.config import Scenario
     from legged_thermal.sim.robot import robot_mjcf_path
+    from legged_thermal.thermal.governor import governor_config
 
     governor = governor_config(args)
     source, spec = read_policy_spec(policy_path(args.policy))

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from legged_thermal.eval.scenario import POLICY_HELP
+from legged_thermal.cli import POLICY_HELP
 
 
 def table_parser(

@@ -2,7 +2,7 @@
 
 Each named policy walks the endurance scenario (:mod:`legged_thermal.eval.endurance`: 1 m/s forward, 3 kg
 on the back, overheat protection at the policy's T_max) under each condition, a set of
-:class:`~legged_thermal.eval.scenario.Scenario` fields: by default the nominal model, the Joule coefficient
+:class:`~legged_thermal.scenario.config.Scenario` fields: by default the nominal model, the Joule coefficient
 x 0.7, 1.3 and 1.5, and 35 C ambient (docs/THERMAL.md, "Randomised parameters"). Per run: minutes to
 protection, falls, the forward speed in the first and the last 5 minutes, the hottest motor and its peak;
 and a figure of the forward speed and the hottest motor's temperature over the run, one column per
@@ -41,7 +41,7 @@ CONDITION_FIELDS = {
     "init_temp": "initial motor temperature [C]",
     "payload": "payload [kg]",
 }
-"""The :class:`~legged_thermal.eval.scenario.Scenario` fields a condition may set, and what they are."""
+"""The :class:`~legged_thermal.scenario.config.Scenario` fields a condition may set, and what they are."""
 POSITIVE_FIELDS = ("joule_scale", "capacitance_scale", "ambient_resistance_scale")
 """Condition fields that must be > 0 (the rest: finite, the payload >= 0)."""
 ROW_KEYS = (
@@ -145,8 +145,8 @@ def run_conditions(
     ``condition``, the condition's ``fields``, the Joule coefficient and the hottest motor's peak [C]."""
     import dataclasses
 
+    from legged_thermal.cli import policy_path
     from legged_thermal.eval.endurance import evaluate
-    from legged_thermal.eval.scenario import policy_path
 
     sources = {name: policy_path(name) for name in policies}  # every name checked before the first run
     rows = []
@@ -173,7 +173,7 @@ def saved_rows(text: str) -> list[dict[str, Any]]:
     Raises:
         ValueError, KeyError, IndexError, TypeError: ``text`` is neither.
     """
-    from legged_thermal.eval.scenario import Scenario
+    from legged_thermal.scenario.config import Scenario
 
     saved = json.loads(text.strip().splitlines()[-1])
     if "rows" in saved:
@@ -286,13 +286,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 ) from None
         print(plot_mismatch(rows, args.out))
         return 0
-    from legged_thermal.cli import governor_config
     from legged_thermal.device import default_device
-    from legged_thermal.eval.scenario import Scenario
     from legged_thermal.interrupts import interrupt_on_sigterm
     from legged_thermal.provenance import run_info
     from legged_thermal.resources import shipped_policy_names
+    from legged_thermal.scenario.config import Scenario
     from legged_thermal.sim import default_backend
+    from legged_thermal.thermal.governor import governor_config
 
     governor = governor_config(args)
     interrupt_on_sigterm()

@@ -6,7 +6,8 @@ Files written by :func:`export_policy` into ``out_dir``:
 the
   history is the raw ``policy`` observation (newest frame first); normalisation, when enabled, is inside. An
   HIO export also has ``estimate_velocity(obs_history) -> (B, 3)`` [m/s].
-- ``policy.json``: the environment's ``policy_spec()`` plus ``format_version``, ``obs_dim``, ``has_encoder``.
+- ``policy.json``: the environment's ``policy_spec()`` plus ``format_version``, ``obs_dim``, ``has_encoder``
+  and ``command_ranges`` (the velocity ranges it was trained on, that a controller holds commands to).
 - ``policy.onnx``: the same function (input ``obs_history``, output ``actions``), only if ``onnx`` is
 installed.
 
@@ -45,13 +46,21 @@ REQUIRED_SPEC_KEYS = ("obs_frame_dim", "history_length", "num_actions", "obs_nam
 """Keys that every spec passed to :func:`export_policy` must have."""
 
 
-def export_policy(actor_model: MLPModel, spec: dict[str, Any], out_dir: str | os.PathLike) -> Path:
+def export_policy(
+    actor_model: MLPModel,
+    spec: dict[str, Any],
+    out_dir: str | os.PathLike,
+    *,
+    command_ranges: dict[str, list[float]] | None = None,
+) -> Path:
     """Write ``policy.pt``, ``policy.json`` and (if onnx is importable) ``policy.onnx`` to ``out_dir``.
 
     Args:
         actor_model: The trained actor (:class:`HIOActor`, or a plain ``MLPModel`` on the ``policy`` history).
         spec: The environment's ``policy_spec()``: JSON-able, with at least :data:`REQUIRED_SPEC_KEYS`.
         out_dir: Output directory (created).
+        command_ranges: The trained command ranges (:attr:`~legged_thermal.envs.config.CommandConfig.ranges`);
+            None: those of the spec's ``task`` in the package, if it names one.
 
     Returns:
         Path of ``policy.pt``.
@@ -90,6 +99,13 @@ def export_policy(actor_model: MLPModel, spec: dict[str, Any], out_dir: str | os
         "obs_dim": obs_dim,
         "has_encoder": isinstance(actor_model, HIOActor),
     }
+    if command_ranges is None and "task" in spec:
+        from legged_thermal.envs.tasks import TASKS
+        from legged_thermal.envs.tasks import command_ranges as task_ranges
+
+        command_ranges = task_ranges(spec["task"]) if spec["task"] in TASKS else None
+    if command_ranges is not None:
+        document["command_ranges"] = to_json_value(command_ranges)
     text = json.dumps(document, indent=2, sort_keys=True) + "\n"
     atomic_write(out_dir / "policy.json", lambda f: f.write(text.encode()))
     if importlib.util.find_spec("onnx") is not None:

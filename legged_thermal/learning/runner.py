@@ -307,7 +307,11 @@ def train(
     if is_main:
         ran = runner.current_learning_iteration > first
         checkpoint = log_dir / f"model_{runner.current_learning_iteration - 1}.pt" if ran else resume_from
-        policy = export_policy(runner.alg.get_policy(), export_spec, log_dir / "exported")
+        commands = getattr(getattr(getattr(env, "cfg", None), "env", None), "commands", None)
+        ranges = commands.ranges if commands is not None else None  # the env's, --set included
+        policy = export_policy(
+            runner.alg.get_policy(), export_spec, log_dir / "exported", command_ranges=ranges
+        )
     return TrainResult(
         first,
         runner.current_learning_iteration,

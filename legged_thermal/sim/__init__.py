@@ -10,7 +10,10 @@
   :mod:`~legged_thermal.sim.mujoco_model`, its robot's model;
 - :mod:`~legged_thermal.sim.terrain`: the spawn points and the paper's periodic heightfield, which both
   backends build alike from ``SimConfig`` (plane or heightfield);
-- :mod:`~legged_thermal.sim.robot`: joint, foot and body names, the MJCF, the default pose;
+- :mod:`~legged_thermal.sim.robot`: joint, foot and body names, joint ranges, the MJCF, the default and
+  lying poses;
+- :mod:`~legged_thermal.sim.observation`: the observation table (o_t's blocks, scales, noise, quanta) and
+  the temperature sensor's lag, shared by the environment and the controller;
 - :mod:`~legged_thermal.sim.rotations`, :mod:`~legged_thermal.sim.contacts`,
   :mod:`~legged_thermal.sim.config` (``SimConfig``).
 

@@ -1,4 +1,5 @@
-"""The Unitree A1's facts shared by both simulator backends, telemetry and evaluation.
+"""The Unitree A1's facts shared by both simulator backends, the environment, telemetry, evaluation and
+deployment: joint names and order, ranges, the default and lying poses, bodies and the MJCF.
 
 Joint order everywhere: FR, FL, RR, RL legs x (hip, thigh, calf); feet, thighs and calves FR, FL, RR, RL.
 Light to import: no Warp, Newton or MuJoCo, and torch only when :func:`default_joint_pos` is called.
@@ -25,6 +26,22 @@ THIGH_NAMES = [f"{leg}_thigh" for leg in LEGS]
 CALF_NAMES = [f"{leg}_calf" for leg in LEGS]
 """Calf body names (the feet are spheres fixed to the calves)."""
 NUM_JOINTS = len(JOINT_NAMES)
+LEG_JOINT_RANGES = ((-0.802851, 0.802851), (-1.0472, 4.18879), (-2.69653, -0.916298))
+"""Hip, thigh and calf range of each leg [rad] (the MJCF's, ``docs/A1.md``; the SDK's ``a1_const.h`` to the
+third decimal)."""
+JOINT_RANGES = LEG_JOINT_RANGES * len(LEGS)
+"""(low, high) of the 12 joints [rad], in :data:`JOINT_NAMES`' order."""
+LEG_LYING_POSE = (0.0, 1.2, -2.7)
+"""Hip, thigh and calf angle of each leg of a robot lying on its belly, legs folded [rad] (the calf at its
+range's end)."""
+LYING_POSE = LEG_LYING_POSE * len(LEGS)
+"""The 12 joints' angles lying down [rad], in :data:`JOINT_NAMES`' order."""
+STAND_UP_KP = 40.0
+"""PD stiffness with which the robot stands up from lying or from where it is [N m/rad]: twice the shipped
+policies' 20, at which the robot with a 3 kg payload stands up short of the pose (docs/RESULTS.md,
+Deployment)."""
+STAND_UP_KD = 1.0
+"""PD damping while standing up [N m s/rad]."""
 NUM_FEET = len(FOOT_NAMES)
 FOOT_OFFSET = (0.0, 0.0, -0.2)
 """Foot sphere centre in the calf frame [m]."""

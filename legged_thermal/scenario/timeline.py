@@ -1,7 +1,7 @@
 """Forward speed and the hottest motor over an evaluation run: the time series behind the mismatch figure
 (:mod:`legged_thermal.eval.thermal_mismatch`) and the mean speed of the run's first and last minutes.
 
-A :class:`Timeline` belongs to a :class:`~legged_thermal.eval.scenario.Tally`, which feeds it each control
+A :class:`Timeline` belongs to a :class:`~legged_thermal.scenario.tally.Tally`, which feeds it each control
 step; it sums on the device (no host sync in the loop) and is read once, by :meth:`Timeline.summary`.
 """
 
