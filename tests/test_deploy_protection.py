@@ -205,7 +205,10 @@ def test_command_ranges_from_policy_json_and_from_the_package() -> None:
     ranges = {"lin_vel_x": [-0.4, 0.8], "lin_vel_y": [-0.2, 0.2], "ang_vel_yaw": [-0.5, 0.5]}
     limits, note = CommandRanges.from_policy({**SPEC, "command_ranges": ranges})
     assert note is None and list(limits.high) == [0.8, 0.2, 0.5]
-    limits, note = CommandRanges.from_policy(SPEC, "p/policy.json")  # the shipped file has none
+    limits, note = CommandRanges.from_policy(SPEC)  # the shipped file: the forward ranges it was trained on
+    assert note is None and list(limits.low) == [0.0, -0.3, -0.6] and list(limits.high) == [1.2, 0.3, 0.6]
+    older = {k: v for k, v in SPEC.items() if k != "command_ranges"}
+    limits, note = CommandRanges.from_policy(older, "p/policy.json")  # an older file has none
     assert note.startswith("p/policy.json has no command_ranges: the command is held to task a1_thermal's")
     assert list(limits.low) == [-0.5, -0.3, -0.6] and list(limits.high) == [1.2, 0.3, 0.6]
     with pytest.raises(InputError, match="command_ranges"):
@@ -238,7 +241,7 @@ def test_command_line_clamps_the_command_and_logs_raw_foot_counts(
     clamps = [line for line in err.splitlines() if "clamped to" in line]
     assert len(clamps) == 1 and ": warning: command (5, 0, 0) is outside" in clamps[0]
     assert "clamped to (1.2, 0, 0)" in clamps[0]
-    assert sum("has no command_ranges" in line for line in err.splitlines()) == 1
+    assert not any("has no command_ranges" in line for line in err.splitlines())  # the shipped file has them
     np.testing.assert_allclose(load_robot_log(mcap)["command"][:, 0], 1.2)
     events = read_mcap(mcap, topics=["/deploy/event"])["/deploy/event"]
     assert [m["phase"] for _, m in events][:2] == ["command", "connect"] and "clamped" in events[0][1][

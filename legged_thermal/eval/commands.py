@@ -3,8 +3,8 @@
 The paper trains omnidirectional walking over v_x -1 to 1.2 m/s, v_y +-0.6 m/s and yaw rate +-1 rad/s
 (the :class:`~legged_thermal.envs.config.CommandConfig` defaults); the task files train a narrower range
 (``[env.commands]`` of ``envs/tasks/a1_thermal.toml``). Each command of :data:`COMMANDS` is marked inside
-or outside the policy's training range (that of its task's TOML files: overrides given at training are
-not recorded in ``policy.json``) and the paper's, so the table shows what the narrower range costs.
+or outside the policy's training range (``policy.json``'s ``command_ranges``, written at export; for an
+older file, its task's TOML files) and the paper's, so the table shows what the narrower range costs.
 
 Each command is the endurance scenario (:mod:`legged_thermal.eval.endurance`: 3 kg on the back, flat
 ground, the motors from 35 C with overheat protection at the policy's T_max, a fall ends a robot's run)
@@ -94,18 +94,17 @@ def paper_ranges() -> Ranges:
     return {name: tuple(getattr(CommandConfig(), name)) for name in RANGE_FIELDS}
 
 
-def training_ranges(task: str) -> Ranges:
-    """The command ranges of ``task``'s TOML files (the evaluation's env pins them to its command).
+def training_ranges(task: str, spec: dict[str, Any] | None = None) -> Ranges:
+    """The command ranges a policy was trained on: ``policy.json``'s ``command_ranges`` (``spec``) where it
+    has them, else those of ``task``'s TOML files (the evaluation's env pins them to its command).
 
     Raises:
-        RegistryError: ``task`` is no registered task.
+        RegistryError: ``task`` is no registered task (and ``spec`` has no ranges).
     """
-    from legged_thermal.config import build
-    from legged_thermal.envs.config import TaskConfig
-    from legged_thermal.envs.tasks import TASKS
+    from legged_thermal.envs.tasks import command_ranges
 
-    commands = build(TaskConfig, TASKS.get(task).files()).env.commands
-    return {name: tuple(getattr(commands, name)) for name in RANGE_FIELDS}
+    ranges = (spec or {}).get("command_ranges") or command_ranges(task)
+    return {name: (float(ranges[name][0]), float(ranges[name][1])) for name in RANGE_FIELDS}
 
 
 def inside(velocity: Sequence[float], ranges: Ranges) -> bool:
@@ -282,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     governor = governor_config(args)
     source, spec = read_policy_spec(policy_path(args.policy))
     task = spec.get("task", "a1_thermal")
-    ranges = {"training": training_ranges(task), "paper": paper_ranges()}
+    ranges = {"training": training_ranges(task, spec), "paper": paper_ranges()}
     interrupt_on_sigterm()
     device = args.device or default_device()
     warmup_s = Scenario.warmup_s
