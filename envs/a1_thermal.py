@@ -135,6 +135,8 @@ class A1ThermalEnv(VecEnv):
         self.history[:] = frame.unsqueeze(1)
         self.critic_obs = self._critic(frame)
         self.extras: dict[str, Any] = {}
+        self._spec_host: dict[str, list] | None = None
+        """:meth:`policy_spec`'s lists of device constants, read to the host at its first call."""
 
     # ----------------------------------------------------------------------------------------- VecEnv API
 
@@ -416,9 +418,20 @@ class A1ThermalEnv(VecEnv):
     # -------------------------------------------------------------------------------------------- export
 
     def policy_spec(self) -> dict[str, Any]:
-        """Everything needed to run the policy elsewhere; written as ``policy.json`` beside the export."""
+        """Everything needed to run the policy elsewhere; written as ``policy.json`` beside the export.
+
+        The observation offsets and scales and the default joint positions are constants, read to the host
+        once: the mirror loss asks for the spec twice per mini-batch, and each read is a sync on a GPU.
+        """
         builder = self.frame_builder
         sim_cfg = self.cfg.sim
+        if self._spec_host is None:
+            self._spec_host = {
+                "obs_offset": builder.offset.tolist(),
+                "obs_scale": builder.scale.tolist(),
+                "default_joint_pos": self.default_joint_pos.tolist(),
+            }
+        host = {key: list(values) for key, values in self._spec_host.items()}  # the caller's own lists
         return {
             "task": self.cfg.task,
             "obs_frame_dim": self.frame_dim,
@@ -427,8 +440,8 @@ class A1ThermalEnv(VecEnv):
             "num_actions": self.num_actions,
             "obs_names": builder.table.entry_names(),
             "obs_layout": builder.table.layout(),
-            "obs_offset": builder.offset.tolist(),
-            "obs_scale": builder.scale.tolist(),
+            "obs_offset": host["obs_offset"],
+            "obs_scale": host["obs_scale"],
             "command_units": ["m/s", "m/s", "rad/s"],
             **{
                 block.spec_quantum_key: builder.quantum(block.name)
@@ -436,7 +449,7 @@ class A1ThermalEnv(VecEnv):
                 if block.quantum
             },
             "joint_names": list(self.sim.joint_names),
-            "default_joint_pos": self.default_joint_pos.tolist(),
+            "default_joint_pos": host["default_joint_pos"],
             "action_scale": self.cfg.env.action_scale,
             "action_clip": self.cfg.env.action_clip,
             "target": "joint_pos = default_joint_pos + action_scale * action",

@@ -127,6 +127,22 @@ def test_observation_layout_and_scales(env) -> None:
     assert torch.allclose(obs["critic"][:, 60:63], env.external_force * 0.02)
 
 
+def test_policy_spec_reads_its_device_constants_once(env, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The mirror loss asks for the spec twice per mini-batch: after the first call it reads nothing from
+    the device, gives the same values, and hands out lists that the caller may change."""
+    first = env.policy_spec()
+    assert first["obs_offset"] == env.frame_builder.offset.tolist()
+    assert first["default_joint_pos"] == env.default_joint_pos.tolist()
+    first["obs_scale"][0] = 1e9
+    monkeypatch.setattr(torch.Tensor, "tolist", lambda *a: pytest.fail("policy_spec read the device"))
+    again = env.policy_spec()
+    monkeypatch.undo()
+    assert again["obs_scale"] == env.frame_builder.scale.tolist()
+    assert {k: v for k, v in again.items() if k != "obs_scale"} == {
+        k: v for k, v in first.items() if k != "obs_scale"
+    }
+
+
 def test_step_shapes_history_and_no_nan(env) -> None:
     previous = env.get_observations()["policy"]
     for _ in range(5):

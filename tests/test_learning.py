@@ -308,6 +308,74 @@ def test_the_private_rsl_rl_state_is_checked_by_name() -> None:
         check_logger(logger)
 
 
+def test_the_iteration_s_extras_log_rsl_rl_s_values_with_one_host_copy(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """The env ``log`` means that the logger writes are rsl-rl's own, bit for bit (0-d and (N,) tensors,
+    Python numbers, a bool tensor, a key missing from some steps), and reach the host in one copy."""
+    from rsl_rl.utils import LogWriter
+    from rsl_rl.utils.logger import Logger
+
+    from legged_thermal.learning.logger import IterationLogger, ScalarRecorder
+    from legged_thermal.learning.rsl_mirror import step_means_on_host
+
+    class Writer(LogWriter):
+        def __init__(self) -> None:
+            self.scalars: dict[str, float] = {}
+
+        def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+            self.scalars[tag] = float(scalar_value)
+
+    def steps() -> list[dict]:
+        generator = torch.Generator().manual_seed(3)
+        out = []
+        for i in range(24):
+            step = {
+                "reward/track": torch.rand((), generator=generator) * 1e-3,
+                "per_env/speed": torch.randn(5, generator=generator),
+                "flag/overflow": torch.rand(5, generator=generator) < 0.5,
+                "plain": 0.1 * i,
+            }
+            if i % 3:
+                step["sometimes/count"] = torch.tensor(float(i))
+            out.append(step)
+        return out
+
+    cfg = {"algorithm": {}, "num_steps_per_env": 24}
+    args = (str(tmp_path), cfg, {}, 5, False, 1, 0, "cpu")  # a LogWriter's log_dir is searched for videos
+    scalars: dict[str, float] = {}
+    reference = Logger(*args)
+    ours = IterationLogger(*args, console="quiet", on_iteration=lambda it, logged: scalars.update(logged))
+    reference.writer, ours.writer = Writer(), ScalarRecorder(Writer())
+    reference.ep_extras, ours.ep_extras = steps(), steps()
+    log_args = {
+        "loss_dict": {"value": 0.5},
+        "learning_rate": 1e-3,
+        "action_std": torch.ones(12),
+        "rnd_weight": None,
+    }
+    reference.log(0, 0, 1, 1.0, 1.0, **log_args)
+    ours.log(0, 0, 1, 1.0, 1.0, **log_args)
+    capsys.readouterr()
+    extras = {
+        k: v for k, v in reference.writer.scalars.items() if k.split("/")[0] not in ("Perf", "Loss", "Policy")
+    }
+    assert len(extras) == 5 and all(scalars[tag] == value for tag, value in extras.items())
+    assert ours.ep_extras == [] and ours.device == "cpu"
+    copies: list[torch.Tensor] = []
+    original_cpu = torch.Tensor.cpu
+    monkeypatch.setattr(torch.Tensor, "cpu", lambda t, *a, **k: copies.append(t) or original_cpu(t, *a, **k))
+    means = step_means_on_host(steps(), "cpu")
+    assert len(copies) == 1 and list(means) == [
+        "reward/track",
+        "per_env/speed",
+        "flag/overflow",
+        "plain",
+        "sometimes/count",
+    ]
+    assert all(m.device.type == "cpu" and m.dim() == 0 for m in means.values())
+
+
 def test_the_scalar_recorder_passes_every_call_on_and_keeps_the_iteration_scalars() -> None:
     from rsl_rl.utils import LogWriter
 

@@ -4,7 +4,10 @@ sync per env step.
 
 It uses rsl-rl-lib 5.5.1's public interfaces: the scalars are recorded by a ``LogWriter``
 (:class:`ScalarRecorder`) put around the writer that rsl-rl builds, ``log()`` is extended, not copied; the
-one use of rsl-rl's private state (the episode buffers) is in :mod:`legged_thermal.learning.rsl_mirror`.
+uses of rsl-rl's private state (the episode buffers, the step extras) are in
+:mod:`legged_thermal.learning.rsl_mirror`. ``log()`` hands rsl-rl the iteration's env extras already
+averaged and on the host (:func:`~legged_thermal.learning.rsl_mirror.step_means_on_host`, one host copy per
+iteration): rsl-rl's ``Logger.log`` reads every key's mean separately, a sync each on a GPU.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import torch
 from rsl_rl.utils import LogWriter, WandbLogWriter
 from rsl_rl.utils.logger import Logger
 
-from legged_thermal.learning.rsl_mirror import DeferredEpisodeStats
+from legged_thermal.learning.rsl_mirror import DeferredEpisodeStats, step_means_on_host
 
 IterationCallback = Callable[[int, dict[str, float]], None]
 """``on_iteration(iteration, scalars)``: the scalars rsl-rl logged this iteration, by tag
@@ -149,9 +152,16 @@ class IterationLogger(Logger):
             return
         self.episodes.flush()
         self.elapsed_s += collect_time + learn_time
+        if self.ep_extras:
+            self.ep_extras[:] = [step_means_on_host(self.ep_extras, self.device)]
         quiet = self.console != "rsl"
-        with contextlib.redirect_stdout(io.StringIO()) if quiet else contextlib.nullcontext():
-            super().log(it, start_it, total_it, collect_time, learn_time, *args, **kwargs)
+        # rsl-rl moves each extra to self.device to average it: the host's means stay on the host
+        device, self.device = self.device, "cpu"
+        try:
+            with contextlib.redirect_stdout(io.StringIO()) if quiet else contextlib.nullcontext():
+                super().log(it, start_it, total_it, collect_time, learn_time, *args, **kwargs)
+        finally:
+            self.device = device
         scalars = self.writer.take()
         if self.on_iteration is not None:
             self.on_iteration(it, scalars)

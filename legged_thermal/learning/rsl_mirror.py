@@ -7,6 +7,7 @@ of the source of every such method, and of the methods whose exact behaviour the
 upgrade cannot make a copy diverge silently (read the new source, update the copy here, then the hash:
 :func:`source_hash`).
 
+- :func:`step_means_on_host`: the means ``Logger.log`` takes of the env's log extras, read in one copy.
 - :class:`DeferredEpisodeStats`: ``Logger.process_env_step``'s episode bookkeeping without a host read per
   env step; it writes the logger's buffers (:data:`LOGGER_BUFFERS`, checked by :func:`check_logger`).
 - :func:`flat_rollout` and :func:`mini_batch_indices`: the data and the order of
@@ -24,7 +25,7 @@ import hashlib
 import importlib
 import inspect
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from importlib.metadata import version
 from typing import Any
 
@@ -39,6 +40,7 @@ from torch import nn
 
 MIRRORED = {
     "rsl_rl.utils.logger:Logger.process_env_step": "3c4b8127c499e37c",
+    "rsl_rl.utils.logger:Logger.log": "9aa0ff5e695fc49a",
     "rsl_rl.storage.rollout_storage:RolloutStorage.mini_batch_generator": "756bc69b9fc7dcac",
     "rsl_rl.algorithms.ppo:PPO.update": "70ae0e38b5fc39e2",
     "rsl_rl.extensions.symmetry:Symmetry.augment_batch": "1b9a50cdbf59ed15",
@@ -312,3 +314,30 @@ def update_normalizers(actor: MLPModel, critic: MLPModel, storage: RolloutStorag
     observations = storage.observations.flatten(0, 1)
     actor.update_normalization(observations)
     critic.update_normalization(observations)
+
+
+def step_means_on_host(ep_extras: Sequence[dict], device: str | torch.device) -> dict[str, torch.Tensor]:
+    """The means that rsl-rl's ``Logger.log`` takes of the env ``log`` extras of an iteration's steps, read to
+    the host in one copy: per key (in rsl-rl's order), ``torch.mean`` of every step's value concatenated onto
+    an empty float tensor on ``device``, as rsl-rl computes it; each mean comes back as a 0-d CPU tensor of
+    its dtype, whose mean as one step is the same value. rsl-rl's own loop concatenates one step at a time
+    and reads each key's mean to the host for each use (the writers, the console text): on a GPU three syncs
+    per key.
+
+    Args:
+        ep_extras: The logger's ``ep_extras``: one dict per env step, scalars or tensors by key.
+        device: The logger's device.
+    """
+    keys = list(dict.fromkeys(key for step in ep_extras for key in step))
+    means = []
+    for key in keys:
+        parts = [torch.tensor([], device=device)]
+        for step in ep_extras:
+            if key in step:
+                value = step[key] if isinstance(step[key], torch.Tensor) else torch.Tensor([step[key]])
+                parts.append((value.unsqueeze(0) if value.dim() == 0 else value).to(device))
+        means.append(torch.mean(torch.cat(parts)))
+    if not means:
+        return {}
+    host = torch.stack([mean.double() for mean in means]).cpu()  # float64 holds every float dtype exactly
+    return {key: host[i].to(mean.dtype) for i, (key, mean) in enumerate(zip(keys, means, strict=True))}
