@@ -41,6 +41,15 @@ def hottest_motor(env: Any, walking: Any = None) -> tuple[str, float]:
     return str(env.sim.joint_names[joint]), float(per_joint[joint])
 
 
+def mean_yaw_rate(env: Any, walking: Any = None) -> float:
+    """Mean yaw rate [rad/s] of the trunks of the robots in ``walking`` (N,) bool of ``env`` (of all robots
+    when None or when none walks): the heading of the run, 0 when they walk straight."""
+    yaw_rate = env.sim.base_ang_vel_b[:, 2]
+    if walking is not None and bool(walking.any()):
+        yaw_rate = yaw_rate[walking]
+    return float(yaw_rate.mean())
+
+
 class SimProgress:
     """A bar over ``total_s`` simulated seconds; see the module docstring.
 
@@ -125,6 +134,7 @@ class SimProgress:
         if env is not None:
             joint, temperature = hottest_motor(env, walking)
             status.append(f"hottest {joint} {temperature:.1f} C")
+            status.append(f"yaw {mean_yaw_rate(env, walking):+.2f} rad/s")
         if walking is not None:
             status.append(f"walking {int(walking.sum())}/{len(walking)}")
         self._bar.n = self._offset_s + sim_s

@@ -261,7 +261,9 @@ def test_timeline_windows_and_trace() -> None:
     temperature = torch.tensor([[40.0, 45.0], [70.0, 70.0]])  # robot 1 has stopped: not the hottest
     for step in range(20000):
         vx = torch.full((2,), 1.0 if step < 10000 else 0.4, dtype=torch.float64)
-        timeline.add_speed(step, counted, vx)
+        # robot 1 is not counted: its yaw rate must not show
+        yaw_rate = torch.tensor([0.1 if step < 10000 else -0.2, 5.0], dtype=torch.float64)
+        timeline.add_speed(step, counted, vx, yaw_rate)
         timeline.record(step, walking, temperature + step * 1e-3)
     summary = timeline.summary()
     assert summary["vx_first_5min"] == pytest.approx((10000 + 5000 * 0.4) / 15000)
@@ -269,9 +271,12 @@ def test_timeline_windows_and_trace() -> None:
     trace = summary["trace"]
     assert len(trace["t_min"]) == 179 and trace["t_min"][-1] == pytest.approx(400.0 / 60.0, abs=1e-4)
     assert trace["vx_mean"][0] == 1.0 and trace["vx_mean"][-1] == pytest.approx(0.4)
+    yaw = trace["yaw_rate_mean"]
+    assert yaw[0] == pytest.approx(0.1) and yaw[-1] == pytest.approx(-0.2)
     assert trace["hottest_C"][0] == pytest.approx(45.0 + 111e-3, abs=0.01) and set(trace["walking"]) == {1}
     short = Timeline(100, 0.02, "cpu").summary()
     assert short["vx_first_5min"] is None and short["trace"]["vx_mean"] == [None, None]
+    assert short["trace"]["yaw_rate_mean"] == [None, None]
 
 
 def test_thermal_mismatch_runs_draws_and_replots(

@@ -21,11 +21,15 @@ class Terminal(io.StringIO):
 
 
 def fake_env(temperature: list[list[float]]) -> SimpleNamespace:
-    """What the bar reads of an env: motor temperatures (N, J) [C] and joint names."""
+    """What the bar reads of an env: motor temperatures (N, J) [C], joint names and trunk angular velocities
+    (robot i turns at 0.1 * (i + 1) rad/s)."""
     names = [f"joint{j}" for j in range(len(temperature[0]))]
+    n = len(temperature)
+    omega = torch.zeros(n, 3)
+    omega[:, 2] = 0.1 * torch.arange(1, n + 1)
     return SimpleNamespace(
         thermal=SimpleNamespace(motor_temperature=torch.tensor(temperature)),
-        sim=SimpleNamespace(joint_names=names),
+        sim=SimpleNamespace(joint_names=names, base_ang_vel_b=omega),
         num_envs=len(temperature),
     )
 
@@ -68,7 +72,8 @@ def test_shows_time_speed_hottest_motor_and_walking_on_a_terminal() -> None:
     assert last.startswith("endurance:  70%") and "42/60 s simulated" in last, last
     assert "second, " in last and "x real time" in last, last
     assert "hottest joint1 41.0 C" in last and "walking 1/2" in last, last  # the walking robot's motor
-    assert "first, " in text and "hottest joint0 55.0 C, walking 2/2" in text
+    assert "yaw +0.10 rad/s" in last, last  # the walking robot's heading alone
+    assert "first, " in text and "hottest joint0 55.0 C, yaw +0.15 rad/s, walking 2/2" in text
     assert text.endswith("\n")  # closed: the terminal's next line starts clean
 
 

@@ -211,8 +211,9 @@ def table_line(row: dict[str, Any]) -> str:
 
 
 def plot_mismatch(rows: Sequence[dict[str, Any]], out: str | Path) -> Path:
-    """Forward speed (top) and hottest motor (bottom) over time, a column per condition, a line per policy;
-    the command and the protection temperature dashed. Writes the PNG ``out``."""
+    """Forward speed (top), yaw rate (the heading: 0 walks straight) and hottest motor over time, a column
+    per condition, a line per policy; the command and the protection temperature dashed (a file without the
+    yaw-rate trace leaves its row empty). Writes the PNG ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -226,7 +227,7 @@ def plot_mismatch(rows: Sequence[dict[str, Any]], out: str | Path) -> Path:
     conditions = list(dict.fromkeys(row["condition"] for row in rows))
     policies = list(dict.fromkeys(label(row) for row in rows))
     governed = any(row.get("governor") for row in rows)
-    num_rows = 3 if governed else 2
+    num_rows = 4 if governed else 3
     fig, axes = plt.subplots(
         num_rows,
         len(conditions),
@@ -241,16 +242,19 @@ def plot_mismatch(rows: Sequence[dict[str, Any]], out: str | Path) -> Path:
         return [math.nan if v is None else v for v in series]
 
     for row in rows:
-        speed_ax, temperature_ax = axes[:2, conditions.index(row["condition"])]
+        speed_ax, yaw_ax, temperature_ax = axes[:3, conditions.index(row["condition"])]
         colour = f"C{policies.index(label(row))}"
         trace = row["trace"]
         (handles[label(row)],) = speed_ax.plot(trace["t_min"], values(trace["vx_mean"]), color=colour)
+        if "yaw_rate_mean" in trace:
+            yaw_ax.plot(trace["t_min"], values(trace["yaw_rate_mean"]), color=colour)
+        yaw_ax.axhline(0.0, color="0.5", linestyle=":", linewidth=0.8)
         temperature_ax.plot(trace["t_min"], values(trace["hottest_C"]), color=colour)
         speed_ax.axhline(row["vx_command"], color="0.5", linestyle=":", linewidth=0.8)
         temperature_ax.axhline(row["t_protect_C"], color="k", linestyle="--", linewidth=0.8)
         governor = row.get("governor")
         if governor is not None:
-            estimate_ax = axes[2, conditions.index(row["condition"])]
+            estimate_ax = axes[3, conditions.index(row["condition"])]
             governed_trace = governor["trace"]
             speed_ax.plot(trace["t_min"], values(governed_trace["vx_command"]), color=colour, linestyle="--")
             estimate_ax.plot(trace["t_min"], values(governed_trace["joule_scale_pooled"]), color=colour)
@@ -262,10 +266,11 @@ def plot_mismatch(rows: Sequence[dict[str, Any]], out: str | Path) -> Path:
         for ax in axes[:, column]:
             ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("forward speed [m/s]")
-    axes[1, 0].set_ylabel("hottest motor [C]")
+    axes[1, 0].set_ylabel("yaw rate [rad/s]")
+    axes[2, 0].set_ylabel("hottest motor [C]")
     if governed:
         axes[0, 0].set_ylabel("forward speed, governed command -- [m/s]")
-        axes[2, 0].set_ylabel("estimated Joule scale [-]")
+        axes[3, 0].set_ylabel("estimated Joule scale [-]")
     fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=len(policies), frameon=False)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
     return save_figure(fig, out)

@@ -132,15 +132,15 @@ class Tally:
 
         sim = self.env.sim
         m = mask.double()
-        vx = sim.base_lin_vel_b[:, 0].double()
-        self.timeline.add_speed(step, m, vx)
+        vx, yaw_rate = sim.base_lin_vel_b[:, 0].double(), sim.base_ang_vel_b[:, 2].double()
+        self.timeline.add_speed(step, m, vx, yaw_rate)
         g = sim.projected_gravity_b.double()
         vx_cmd = self.scenario.vx
         self.steps += m
         self.vx += m * vx
         self.vx_abs_err += m * torch.abs(vx_cmd - self.vx_window.mean(dim=1))
         self.vx_abs_err_instant += m * torch.abs(vx_cmd - vx)
-        self.yaw_rate += m * sim.base_ang_vel_b[:, 2].double()
+        self.yaw_rate += m * yaw_rate
         self.yaw_rate_abs_err += m * torch.abs(self.scenario.command[2] - self.yaw_rate_window.mean(dim=1))
         self.tau_sq += m.unsqueeze(1) * sim.torque_rms.double() ** 2
         self.height += m * sim.base_height.double()
