@@ -19,6 +19,10 @@ from legged_thermal.thermal.cbf import CBFConfig
 if TYPE_CHECKING:
     from legged_thermal.thermal.params import ThermalParams
 
+COMMAND_RANGE_NAMES = ("lin_vel_x", "lin_vel_y", "ang_vel_yaw")
+"""The command's ranges of :class:`CommandConfig`, in the command's order (v_x, v_y [m/s], yaw rate
+[rad/s])."""
+
 
 @dataclass(frozen=True)
 class CommandConfig:
@@ -45,16 +49,13 @@ class CommandConfig:
             self,
             non_negative=("resample_time_s", "small_command_threshold"),
             fraction=("standing_fraction", "turning_fraction"),
-            ordered=("lin_vel_x", "lin_vel_y", "ang_vel_yaw"),
+            ordered=COMMAND_RANGE_NAMES,
         )
 
     @property
     def ranges(self) -> dict[str, list[float]]:
         """The ranges by name, ``[low, high]`` [m/s, m/s, rad/s]: policy.json's ``command_ranges``."""
-        return {
-            name: [float(v) for v in getattr(self, name)]
-            for name in ("lin_vel_x", "lin_vel_y", "ang_vel_yaw")
-        }
+        return {name: [float(v) for v in getattr(self, name)] for name in COMMAND_RANGE_NAMES}
 
 
 @dataclass(frozen=True)

@@ -91,7 +91,7 @@ def paper_ranges() -> Ranges:
     """The paper's command ranges: the :class:`~legged_thermal.envs.config.CommandConfig` defaults."""
     from legged_thermal.envs.config import CommandConfig
 
-    return {name: tuple(getattr(CommandConfig(), name)) for name in RANGE_FIELDS}
+    return {name: (low, high) for name, (low, high) in CommandConfig().ranges.items()}
 
 
 def training_ranges(task: str, spec: dict[str, Any] | None = None) -> Ranges:

@@ -195,6 +195,7 @@ def summarise(tally: Tally) -> dict[str, Any]:
         """``total`` per sample, rounded; None (no data) without samples, never a made-up 0."""
         return round(float(total) / samples, digits) if samples > 0 else None
 
+    yaw_rate_error = mean(tally.yaw_rate_abs_err.sum(), 4)
     motor_max = tally.max_temperature.max(dim=0).values.cpu()
     hottest = names[int(torch.argmax(tally.max_temperature.mean(dim=0)))]
     tau_sq = tally.tau_sq.sum(dim=0).cpu()
@@ -216,8 +217,8 @@ def summarise(tally: Tally) -> dict[str, Any]:
         "vx_error_instant_mean": mean(tally.vx_abs_err_instant.sum(), 4),
         "yaw_rate_command": scenario.command[2],
         "yaw_rate_mean": mean(tally.yaw_rate.sum(), 4),
-        "yaw_rate_error_mean": mean(tally.yaw_rate_abs_err.sum(), 4),
-        "curve": curve(scenario.command, mean(tally.yaw_rate_abs_err.sum(), 4)),
+        "yaw_rate_error_mean": yaw_rate_error,
+        "curve": curve(scenario.command, yaw_rate_error),
         "torque_rms_Nm": {
             n: None if samples == 0 else round(math.sqrt(float(t) / samples), 3)
             for n, t in zip(names, tau_sq, strict=True)
