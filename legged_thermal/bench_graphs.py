@@ -189,7 +189,7 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
         torch.manual_seed(args.seed + 1)  # the same mini-batch order
         losses.append(runner.alg.update())
     weights = [
-        float((p - q).abs().max())
+        float((p - q).detach().abs().max())
         for model in ("actor", "critic")
         for p, q in zip(
             getattr(eager.alg, model).parameters(), getattr(graph.alg, model).parameters(), strict=True
