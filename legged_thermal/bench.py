@@ -9,13 +9,15 @@ On CUDA, ``env``, ``train`` and ``all`` also measure the CUDA-graph settings (``
 ``train.ppo.graph_update``) in the same process, after the eager ones, and report both and their ratio
 (``graph_*`` keys); ``train`` and ``all`` also check one rollout and one update eagerly and captured from
 the same state (``graph_check``, :mod:`legged_thermal.bench_graphs`). ``--eager-only`` skips them; on a CPU
-they are skipped with a note.
+they are skipped with a note. ``pair`` trains the task eagerly twice and with both graph settings from
+the same seed, to show that the graphs learn as eager training does (:func:`bench_pair`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -237,6 +239,11 @@ def bench_env(args: argparse.Namespace, env: Any = None) -> dict[str, Any]:
     }
 
 
+def _finite_or_none(value: float | None) -> float | None:
+    """A logged value, null when absent or not finite (no episode ended yet: no mean reward)."""
+    return value if value is not None and math.isfinite(value) else None
+
+
 def _train_run(args: argparse.Namespace, env: Any, *, graphs: bool) -> dict[str, Any]:
     """Timed PPO iterations after untimed ones, eager or with the graph settings (on the same env)."""
     import gc
@@ -273,6 +280,7 @@ def _train_run(args: argparse.Namespace, env: Any, *, graphs: bool) -> dict[str,
             "learning": round(learning / args.iterations, 4),
         },
         "mean_reward": timed[-1].get("Train/mean_reward") if timed else None,
+        "per_iteration": {key: [_finite_or_none(p.get(key)) for p in perf] for key in bench_graphs.PAIR_KEYS},
     }
 
 
@@ -356,11 +364,42 @@ def bench_all(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def bench_pair(args: argparse.Namespace) -> dict[str, Any]:
+    """The graphs' learning against eager learning: ``--warmup-iterations`` + ``--iterations`` PPO
+    iterations of the task three times in one process, each on a fresh env from the same seed: eagerly,
+    eagerly again (the run-to-run spread), and with both graph settings (CUDA only), then
+    :func:`~legged_thermal.bench_graphs.pair_verdict` over their rewards and tracking errors."""
+    import gc
+
+    runs: dict[str, dict[str, Any]] = {}
+    for name, graphs in (("eager", False), ("eager_again", False), ("graphs", True)):
+        if graphs and not bench_graphs.graphs_wanted(args):
+            break
+        env = _make_env(args)
+        runs[name] = _train_run(args, env, graphs=graphs)
+        del env
+        gc.collect()
+    speedup = None
+    if "graphs" in runs:
+        speedup = runs["graphs"]["env_steps_per_s"] / runs["eager"]["env_steps_per_s"]
+    return {
+        **_header(args, "pair"),
+        "iterations": args.warmup_iterations + args.iterations,
+        "graphs": None if "graphs" in runs else bench_graphs.CPU_NOTE,
+        "env_steps_per_s": {name: run["env_steps_per_s"] for name, run in runs.items()},
+        "graph_speedup": speedup,
+        "verdict": bench_graphs.pair_verdict({name: run["per_iteration"] for name, run in runs.items()}),
+        "per_iteration": {name: run["per_iteration"] for name, run in runs.items()},
+        "gpu_memory_used_gb": _gpu_memory_used_gb(args.device),
+    }
+
+
 MODES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     "physics": bench_physics,
     "env": bench_env,
     "train": bench_train,
     "all": bench_all,
+    "pair": bench_pair,
 }
 
 

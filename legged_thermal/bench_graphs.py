@@ -40,6 +40,41 @@ TIME_GLOBAL = ("returns", "advantages")
 left out of the per-step comparison; the update compares what they lead to."""
 
 
+PAIR_KEYS = ("Train/mean_reward", "tracking/lin_vel_xy_error")
+"""What the eager/graphs pair compares: the learning, not the speed."""
+PAIR_WINDOW = 10
+"""The pair compares the mean of each run's last this many iterations."""
+
+
+def pair_verdict(runs: dict[str, dict[str, list[float]]]) -> dict[str, Any]:
+    """Whether the graph run learnt as the eager runs did: per :data:`PAIR_KEYS`, the mean of the last
+    :data:`PAIR_WINDOW` iterations of ``runs["graphs"]`` within the spread of ``runs["eager"]`` and
+    ``runs["eager_again"]`` (no further from the interval between them than they are apart). A key
+    without finite values in every run, or no graph run, gives ``within_spread`` null, and so ``passed``."""
+    import numpy as np
+
+    metrics: dict[str, dict[str, Any]] = {}
+    for key in PAIR_KEYS:
+        tails: dict[str, float | None] = {}
+        for name in ("eager", "eager_again", "graphs"):
+            logged = runs.get(name, {}).get(key, [])
+            values = np.asarray([np.nan if v is None else v for v in logged], dtype=float)[-PAIR_WINDOW:]
+            values = values[np.isfinite(values)]
+            tails[name] = float(values.mean()) if values.size else None
+        row: dict[str, Any] = dict(tails)
+        first, again, graph = tails["eager"], tails["eager_again"], tails["graphs"]
+        if first is None or again is None or graph is None:
+            row["within_spread"] = None
+        else:
+            spread = abs(first - again)
+            row["spread"] = spread
+            row["within_spread"] = min(first, again) - spread <= graph <= max(first, again) + spread
+        metrics[key] = row
+    verdicts = [row["within_spread"] for row in metrics.values()]
+    passed = None if None in verdicts else all(verdicts)
+    return {"window": PAIR_WINDOW, "metrics": metrics, "passed": passed}
+
+
 def guarded(measure: Callable[[], dict[str, Any]]) -> dict[str, Any]:
     """``measure()``, or ``{"graphs_error": ...}`` when it raises: a failed capture costs the run its graph
     figures, never the eager figures measured before it (the traceback goes to stderr)."""

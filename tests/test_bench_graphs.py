@@ -59,3 +59,48 @@ def test_the_check_runs_on_the_cpu_and_finds_no_difference() -> None:
     assert result["passed"] and result["rollout_over_spread"] == 0.0
     assert all(value == 0.0 for value in result["fields_apart_at_worst_step"].values())
     assert len(result["graph_per_step"]) == len(result["spread_per_step"]) > 0
+
+
+def test_the_pair_verdict_asks_the_graph_run_to_lie_within_the_eager_spread() -> None:
+    from legged_thermal.bench_graphs import PAIR_WINDOW, pair_verdict
+
+    early = [100.0] * 5  # before the window: not compared
+    runs = {
+        "eager": {"Train/mean_reward": early + [10.0] * PAIR_WINDOW, "tracking/lin_vel_xy_error": [0.20]},
+        "eager_again": {"Train/mean_reward": [12.0] * PAIR_WINDOW, "tracking/lin_vel_xy_error": [0.22]},
+        "graphs": {"Train/mean_reward": [13.9] * PAIR_WINDOW, "tracking/lin_vel_xy_error": [None, 0.17]},
+    }
+    verdict = pair_verdict(runs)
+    reward = verdict["metrics"]["Train/mean_reward"]
+    # spread 2: 10-12 widened to 8-14 holds 13.9; the error's 0.20-0.22 widened to 0.18-0.24 not 0.17
+    assert reward["spread"] == 2.0 and reward["within_spread"] is True
+    assert verdict["metrics"]["tracking/lin_vel_xy_error"]["within_spread"] is False
+    assert verdict["passed"] is False
+    del runs["graphs"]
+    assert pair_verdict(runs)["passed"] is None
+
+
+def test_the_pair_on_the_cpu_trains_twice_alike_and_skips_the_graphs() -> None:
+    """``bench --mode pair`` on the CPU: two eager runs from the same seed, bit for bit the same; no graph
+    run, so no verdict."""
+    from legged_thermal.bench import main
+
+    result = main(
+        [
+            "--mode",
+            "pair",
+            "--device",
+            "cpu",
+            "--num-envs",
+            "2",
+            "--iterations",
+            "2",
+            "--warmup-iterations",
+            "0",
+        ]
+    )
+    eager, again = result["per_iteration"]["eager"], result["per_iteration"]["eager_again"]
+    assert len(eager["tracking/lin_vel_xy_error"]) == 2 and eager == again
+    assert eager["Train/mean_reward"] == [None, None]  # no episode ended in 2 x 24 steps: no mean
+    assert "graphs" not in result["per_iteration"] and result["verdict"]["passed"] is None
+    assert result["graph_speedup"] is None and result["graphs"].startswith("skipped")

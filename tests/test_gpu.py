@@ -130,3 +130,17 @@ def test_graph_capture_replays_a_toy_step_as_it_runs_eagerly() -> None:
         outputs = graphs.run(body)
         check(outputs)
     assert outputs[0].shape == (32,) and graphs.captured() and outputs[0] is not captured[0]
+
+
+def test_the_pair_trains_with_graphs_beside_two_eager_runs() -> None:
+    """``bench --mode pair`` on a card: a graph run beside the two eager ones, its speed-up and a verdict
+    over every compared figure (the learning's check at scale is the bench's 100-iteration run)."""
+    from legged_thermal.bench import main
+    from legged_thermal.bench_graphs import PAIR_KEYS
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        result = main(["--mode", "pair", "--device", "cuda", "--num-envs", "256", "--iterations", "3"])
+    assert set(result["per_iteration"]) == {"eager", "eager_again", "graphs"}
+    assert all(len(run[PAIR_KEYS[1]]) == 5 for run in result["per_iteration"].values())  # 2 warm-up + 3
+    assert result["graph_speedup"] is not None and result["graph_speedup"] > 0.0
+    assert set(result["verdict"]["metrics"]) == set(PAIR_KEYS)

@@ -28,7 +28,7 @@ from legged_thermal.resources import default_policy, resource_path, shipped_poli
 from legged_thermal.scenario.config import Scenario
 
 # Each shipped policy and the band its forward speed falls in for a 1 m/s command (docs/RESULTS.md, 30-minute
-# runs: 0.98 m/s each); the thermal-aware bands are wider, the bands only catch a policy that
+# runs: 0.95-0.98 m/s); the thermal-aware bands are wider, the bands only catch a policy that
 # stands, trots in place or runs away.
 SHIPPED_SPEEDS = {"a1_baseline": (0.8, 1.2), "a1_thermal": (0.7, 1.1), "a1_thermal_adaptive": (0.7, 1.1)}
 
@@ -64,11 +64,16 @@ def _thermal_task_actor_from(checkpoint: Path) -> tuple[A1ThermalEnv, torch.nn.M
     return env, runner.alg.get_policy().as_jit().eval()
 
 
-def test_the_shipped_baseline_checkpoint_starts_the_thermal_task() -> None:
-    """``train.py --task a1_thermal --init-from resources/policies/a1_baseline/checkpoint.pt`` loads (networks
-    and optimiser states), and its networks act as the shipped export does."""
-    env, actor = _thermal_task_actor_from(resource_path("policies", "a1_baseline", "checkpoint.pt"))
-    exported = torch.jit.load(str(shipped_policy("a1_baseline")))
+@pytest.mark.parametrize("name", ["a1_baseline", "a1_thermal"])
+def test_a_shipped_training_checkpoint_starts_the_thermal_task(name: str) -> None:
+    """``train.py --task a1_thermal --init-from resources/policies/NAME/checkpoint.pt`` loads (networks and
+    optimiser states), and its networks act as the shipped export does: the export came from it."""
+    checkpoint = resource_path("policies", name, "checkpoint.pt")
+    data = load_checkpoint(checkpoint, map_location="cpu")
+    assert "rebuilt_from" not in data[METADATA_KEY] and data[METADATA_KEY]["spec"]["task"] == name
+    assert data["iter"] > 0 and curriculum_start(data) == data["iter"] + 1
+    env, actor = _thermal_task_actor_from(checkpoint)
+    exported = torch.jit.load(str(shipped_policy(name)))
     history = env.get_observations()["policy"] + 0.1 * torch.randn(2, 342)
     with torch.no_grad():
         torch.testing.assert_close(actor(history), exported(history))
@@ -111,11 +116,10 @@ def test_a_checkpoint_rebuilt_from_the_thermal_export_acts_as_the_export(tmp_pat
         rebuild.rebuild_checkpoint(shipped_policy("a1_thermal"), donor, std=0.0)
 
 
-@pytest.mark.parametrize("name", ["a1_thermal", "a1_thermal_adaptive"])
+@pytest.mark.parametrize("name", ["a1_thermal_adaptive"])
 def test_the_shipped_rebuilt_checkpoints_say_so(name: str) -> None:
-    """The thermal policies' checkpoints are rebuilt (docs/RESULTS.md, "Shipped policies"): they name their
-    own task, no iterations and the baseline they took the critic from, so a fine-tune starts the curricula
-    at 0."""
+    """a1_thermal_adaptive's checkpoint is rebuilt (docs/RESULTS.md, "Shipped policies"): it names its own
+    task, no iterations and the baseline it took the critic from, so a fine-tune starts the curricula at 0."""
     data = load_checkpoint(resource_path("policies", name, "checkpoint.pt"), map_location="cpu")
     source = data[METADATA_KEY]["rebuilt_from"]
     assert data[METADATA_KEY]["spec"]["task"] == name and data["iter"] == 0 and curriculum_start(data) == 0

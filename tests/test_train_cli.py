@@ -101,9 +101,9 @@ def curriculum_logged(run: Path) -> float:
 
 
 def test_init_from_a_rebuilt_checkpoint_starts_the_curricula(tmp_path: Path) -> None:
-    """The shipped a1_thermal's checkpoint is rebuilt from its export: a run from it says so and starts the
-    task's curricula at their start (randomisation ranges nominal, the barrier's ramp ahead)."""
-    shipped = ROOT / "resources" / "policies" / "a1_thermal" / "checkpoint.pt"
+    """The shipped a1_thermal_adaptive's checkpoint is rebuilt from its export: a run from it says so and
+    starts the task's curricula at their start (randomisation ranges nominal, the barrier's ramp ahead)."""
+    shipped = ROOT / "resources" / "policies" / "a1_thermal_adaptive" / "checkpoint.pt"
     result = train(
         "--task", "a1_thermal", "--max-iterations", "1", "--init-from", str(shipped), "--run-name", "t",
         "--log-root", str(tmp_path),
