@@ -178,6 +178,12 @@ CASES = [
         (f"{{tmp}}/missing {CURVES}", "missing run", "missing"),
     ),
     *_cases(
+        "legged_thermal.eval.run_summary",
+        ("{tmp}/empty_run", "run folder without records", "empty_run"),
+        ("{tmp}/missing", "missing run", "missing"),
+        ("{tmp}/empty_run --wall-s 0", "zero wall time", "0.0"),
+    ),
+    *_cases(
         "legged_thermal.thermal",
         ("--params {tmp}/missing.toml", "missing parameter file", "missing.toml"),
         ("--params {tmp}/bad.toml", "parameter file not TOML", "bad.toml"),

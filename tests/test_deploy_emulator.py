@@ -98,7 +98,11 @@ def test_each_fault_ends_in_damping(fault: str, setup: str, monkeypatch: pytest.
 
     from legged_thermal.deploy import commands, inference
 
-    config = fast_config()
+    # The shoved shipped policy fights hard enough to trip the power or joint-speed limit first (damping too,
+    # their own tests), and may stay up while it slides: both limits lifted and a fall read at 10 degrees of
+    # tilt here, so that the case is the fall's.
+    lifted = ("safety.max_power_W=100000.0", "safety.max_joint_speed=1000.0", "safety.max_tilt_deg=10.0")
+    config = fast_config(*lifted) if setup == "push" else fast_config()
     box: list = []
 
     def on_phase(phase: str) -> None:

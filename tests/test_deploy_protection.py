@@ -205,8 +205,8 @@ def test_command_ranges_from_policy_json_and_from_the_package() -> None:
     ranges = {"lin_vel_x": [-0.4, 0.8], "lin_vel_y": [-0.2, 0.2], "ang_vel_yaw": [-0.5, 0.5]}
     limits, note = CommandRanges.from_policy({**SPEC, "command_ranges": ranges})
     assert note is None and list(limits.high) == [0.8, 0.2, 0.5]
-    limits, note = CommandRanges.from_policy(SPEC)  # the shipped file: the forward ranges it was trained on
-    assert note is None and list(limits.low) == [0.0, -0.3, -0.6] and list(limits.high) == [1.2, 0.3, 0.6]
+    limits, note = CommandRanges.from_policy(SPEC)  # the shipped file: the ranges it was trained on
+    assert note is None and list(limits.low) == [-0.5, -0.3, -0.6] and list(limits.high) == [1.2, 0.3, 0.6]
     older = {k: v for k, v in SPEC.items() if k != "command_ranges"}
     limits, note = CommandRanges.from_policy(older, "p/policy.json")  # an older file has none
     assert note.startswith("p/policy.json has no command_ranges: the command is held to task a1_thermal's")

@@ -326,13 +326,13 @@ def test_thermal_mismatch_runs_draws_and_replots(
 
 
 def test_trips_and_falls_are_counted_apart() -> None:
-    """The median time to protection is over the robots that tripped: in the stored rough-ground run of
-    a1_thermal (9 tripped, 7 fell) it is the 5th of the 9 trips, 8.016 min; a fallen robot is no trip."""
+    """The median time to protection is over the robots that tripped: in a rough-ground run of the a1_thermal
+    shipped until 2026-12-25 (9 tripped, 7 fell; its per-robot times below) it is the 5th of the 9 trips,
+    8.016 min; a fallen robot is no trip."""
     from legged_thermal.scenario.tally import lower_median
 
-    stored = json.loads((ROOT / "docs" / "results" / "a1_thermal-endurance-rough.json").read_text())
-    per_env = stored["minutes_to_protection_per_env"]
-    assert sum(m is not None for m in per_env) == stored["tripped"] == 9 and stored["falls"] == 7
+    per_env = [None, None, 28.464, 7.715, 5.967, None, 12.017, 8.297, 19.363, None, None, 5.859, 5.992, 8.016]
+    per_env += [None, None]  # git show 1bf1bf7:docs/results/a1_thermal-endurance-rough.json
     assert lower_median(per_env) == 8.016
     assert lower_median([3.0, None, 1.0, 2.0, 4.0]) == 2.0  # the lower middle of an even count
     assert lower_median([None, None]) is None and lower_median([]) is None
