@@ -322,6 +322,14 @@ class RandomisationManager:
         """Each term's latest samples (N, *shape), drawn for every env; only the masked envs took them."""
         self._means: dict[str, torch.Tensor] = {}
         self.scale = 1.0
+        self.in_effect: dict[str, torch.Tensor] | None = None
+        """Each term's samples in effect per env (N, *shape), kept only after :meth:`track` (a diagnostic's
+        view, :mod:`legged_thermal.eval.runaways`; training does not pay for it)."""
+
+    def track(self) -> None:
+        """Keep :attr:`in_effect` from the next sampling on: a term's entry appears at its first run after
+        this, for every env (the unmasked ones with that run's draw until they take one of their own)."""
+        self.in_effect = {}
 
     def set_curriculum(self, scale: float) -> None:
         """Use the fraction ``scale`` (clipped to [0, 1]) of every term's range around its nominal value."""
@@ -379,6 +387,11 @@ class RandomisationManager:
         for term in terms:
             samples = term(env, env_mask)
             self.last_samples[term.name] = samples
+            if self.in_effect is not None:
+                if term.name in self.in_effect:
+                    assign_rows(self.in_effect[term.name], env_mask, samples)
+                else:
+                    self.in_effect[term.name] = samples.clone()
             per_env.append(samples.float().reshape(env.num_envs, -1).mean(dim=1))
         zero = torch.zeros((), device=env_mask.device)
         previous = torch.stack([self._means.get(term.name, zero) for term in terms])

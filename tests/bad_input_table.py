@@ -178,6 +178,15 @@ CASES = [
         (f"{{tmp}}/missing {CURVES}", "missing run", "missing"),
     ),
     *_cases(
+        "legged_thermal.eval.runaways",
+        ("--num-envs 0", "zero envs", "'0'"),
+        ("--steps 0", "zero steps", "'0'"),
+        ("--action-std -1", "negative action noise", "'-1'"),
+        ("--fast 0", "zero speed bound", "'0'"),
+        ("--policy no_such_policy", "unknown policy name", "no_such_policy"),
+        (f"{CPU} --set sim.runaway_lin_speed=fast", "speed bound not a number (config)", "fast"),
+    ),
+    *_cases(
         "legged_thermal.eval.run_summary",
         ("{tmp}/empty_run", "run folder without records", "empty_run"),
         ("{tmp}/missing", "missing run", "missing"),

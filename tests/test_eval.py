@@ -80,6 +80,7 @@ def test_endurance_on_rough_ground(exported_policy: Path, capsys: pytest.Capture
 
     overrides = scenario_overrides(Scenario(terrain="rough"))
     assert 'sim.terrain="heightfield"' in overrides and "sim.terrain_wrap=true" in overrides
+    assert "sim.env_spacing=2.0" in overrides  # the evaluation's grid, not the training task's
     assert 'sim.terrain="plane"' in scenario_overrides(Scenario())
     with pytest.raises(ValueError, match=r"Scenario\.terrain must be one of flat, rough, got 'bumpy'"):
         Scenario(terrain="bumpy")

@@ -1,7 +1,7 @@
 """The CUDA graphs on a GPU (skipped without one): a real capture and replay of the rollout and of the
 PPO + HIO update against the eager code from the same state, within the bench's ``CHECK_TOLERANCES`` (the
 rollout against the spread of two eager rollouts); the same after reset-mode draws and interval terms fire
-amid the replays; and training with both graphs on.
+amid the replays; training with both graphs on; and the training ground without runaways.
 
 Run on a card with ``python -m pytest tests/test_gpu.py -v -s`` (``-s`` prints each check's differences).
 """
@@ -144,3 +144,17 @@ def test_the_pair_trains_with_graphs_beside_two_eager_runs() -> None:
     assert all(len(run[PAIR_KEYS[1]]) == 5 for run in result["per_iteration"].values())  # 2 warm-up + 3
     assert result["graph_speedup"] is not None and result["graph_speedup"] > 0.0
     assert set(result["verdict"]["metrics"]) == set(PAIR_KEYS)
+
+
+def test_the_training_ground_holds_8192_robots_without_runaways() -> None:
+    """The task's compact grid on the card (docs/RESULTS.md, "Robots that run away"): no robot put back and
+    no trunk past 3 m/s in 100 noisy steps at the full randomisation range, where the 2 m grid put back
+    some robots in every step."""
+    from legged_thermal.eval.runaways import main
+
+    argv = ["--device", "cuda", "--num-envs", "8192", "--steps", "100", "--events", "5"]
+    result = main(argv)
+    assert result["put_back"]["robots"] == 0, result["events"]
+    assert result["fast"]["crossings"] == 0, result["events"]
+    spread = main([*argv, "--set", "sim.env_spacing=2.0", "--set", "sim.terrain_wrap=false"])
+    assert spread["put_back"]["robots"] > 0  # the cause is still the spread: the test can tell

@@ -89,11 +89,15 @@ class Scenario:
 def scenario_overrides(scenario: Scenario) -> list[str]:
     """Config overrides that turn a training task into the evaluation scenario."""
     from legged_thermal.envs.randomisation import RANDOMISATION_TERMS
+    from legged_thermal.sim.config import SimConfig
 
     vx, vy, yaw = scenario.command
+    # The evaluation's own grid, whatever the task trains on: the default spacing (plain MuJoCo computes in
+    # double precision, where the spread is no matter).
     ground = ['sim.terrain="plane"']
     if scenario.terrain == "rough":
         ground = ['sim.terrain="heightfield"', "sim.terrain_wrap=true"]
+    ground.append(f"sim.env_spacing={SimConfig.env_spacing}")
     return [
         f"env.num_envs={scenario.num_envs}",
         f"seed={scenario.seed}",

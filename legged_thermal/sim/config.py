@@ -58,11 +58,14 @@ class SimConfig:
     terrain_wrap: bool = False
     """Heightfield only: move a robot whose trunk leaves the periodic tile back by whole periods (positions
     only: velocities, joints and contacts as they were), so that it walks on the terrain for as long as it
-    likes (the evaluation's rough ground). Off for training: its episodes are short, and the few robots
-    that walk past the border go on on the plane beyond."""
+    likes (the evaluation's rough ground, and a1_thermal's training on its compact grid); without it a
+    robot that walks past the border goes on on the plane beyond."""
 
     env_spacing: float = 2.0
-    """Distance between neighbouring spawn points of the centred spawn grid [m]."""
+    """Distance between neighbouring spawn points of the centred spawn grid [m]. Worlds do not collide with
+    each other. On MuJoCo-Warp's heightfield keep the grid small (a1_thermal trains at 0.25 m with the
+    wrap): its collisions run in float32 in the field's frame, and robots tens of metres from the centre
+    blow up (docs/RESULTS.md, "Robots that run away")."""
 
     base_init_height: float = 0.35
     """Default spawn height of the trunk frame above the terrain at the spawn point [m]."""
