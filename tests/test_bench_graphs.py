@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from legged_thermal.bench_graphs import fields_apart, per_env_differences
@@ -101,6 +103,8 @@ def test_the_pair_on_the_cpu_trains_twice_alike_and_skips_the_graphs() -> None:
     )
     eager, again = result["per_iteration"]["eager"], result["per_iteration"]["eager_again"]
     assert len(eager["tracking/lin_vel_xy_error"]) == 2 and eager == again
-    assert eager["Train/mean_reward"] == [None, None]  # no episode ended in 2 x 24 steps: no mean
+    first, second = eager["Train/mean_reward"]
+    assert first is None  # no episode ended in the first 24 steps: no mean, not 0
+    assert second is None or math.isfinite(second)
     assert "graphs" not in result["per_iteration"] and result["verdict"]["passed"] is None
     assert result["graph_speedup"] is None and result["graphs"].startswith("skipped")

@@ -158,6 +158,16 @@ def test_a_robot_past_the_tile_edge_returns_by_one_period_as_it_was(backends) ->
         assert sim.base_lin_vel_w[0, 0] == pytest.approx(1.0, abs=1e-3)  # only gravity acted
 
 
+def test_the_wrap_is_ignored_on_the_plane() -> None:
+    """A task that trains on the wrapped heightfield evaluates on the plane without changing the flag."""
+    assert SimConfig(terrain="heightfield", terrain_wrap=True).wraps
+    assert not SimConfig(terrain="plane", terrain_wrap=True).wraps
+    sim = MujocoA1Sim(SimConfig(terrain="plane", terrain_wrap=True), num_envs=1)
+    sim.reset_envs(torch.ones(1, dtype=torch.bool), sim.default_joint_pos.expand(1, -1), torch.zeros(1, 12))
+    sim.step(sim.default_joint_pos.expand(1, -1))
+    assert torch.isfinite(sim.base_pos).all()
+
+
 def test_contact_overflow_is_reported() -> None:
     """Too small a contact capacity for four feet on the plane: the flag is up after the step."""
     sim = A1Sim(SimConfig(nconmax=2, njmax=16), 1, "cpu")

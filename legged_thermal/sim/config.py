@@ -59,7 +59,8 @@ class SimConfig:
     """Heightfield only: move a robot whose trunk leaves the periodic tile back by whole periods (positions
     only: velocities, joints and contacts as they were), so that it walks on the terrain for as long as it
     likes (the evaluation's rough ground, and a1_thermal's training on its compact grid); without it a
-    robot that walks past the border goes on on the plane beyond."""
+    robot that walks past the border goes on on the plane beyond. Ignored on the plane (:attr:`wraps`), as
+    the other heightfield settings are."""
 
     env_spacing: float = 2.0
     """Distance between neighbouring spawn points of the centred spawn grid [m]. Worlds do not collide with
@@ -107,11 +108,14 @@ class SimConfig:
     friction (the value set by :meth:`A1Sim.set_friction`) is the one in effect; this low value only
     makes sure that the max-combination rule would give the same result without priorities."""
 
+    @property
+    def wraps(self) -> bool:
+        """Whether robots are moved back by whole tiles: :attr:`terrain_wrap` on the heightfield."""
+        return self.terrain_wrap and self.terrain == "heightfield"
+
     def __post_init__(self) -> None:
         if self.terrain not in ("plane", "heightfield"):
             raise ValueError(f"SimConfig.terrain must be 'plane' or 'heightfield', got {self.terrain!r}")
-        if self.terrain_wrap and self.terrain != "heightfield":
-            raise ValueError("SimConfig.terrain_wrap needs terrain = 'heightfield', got terrain = 'plane'")
         if self.robot not in ROBOT_MODELS:
             raise ValueError(f"SimConfig.robot must be one of {', '.join(ROBOT_MODELS)}, got {self.robot!r}")
         check_fields(

@@ -231,7 +231,7 @@ class MujocoA1Sim(MujocoNonfiniteGuard, GroundQueries, ContactFlags):
         np.sqrt(tau_sq / cfg.decimation, out=self._torque_rms, casting="unsafe")
         self._contact_forces()
         self._check_overflow()
-        if cfg.terrain_wrap:
+        if cfg.wraps:
             period = np.array(self.terrain.period)
             for d in self.datas:  # positions only: velocities, joints and contacts stay
                 d.qpos[0:2] -= period * np.round(d.qpos[0:2] / period)

@@ -323,7 +323,7 @@ class A1Sim(NewtonHooks, NewtonNonfiniteGuard, GroundQueries, ContactFlags):
                 self.state_0.assign(self.state_1)  # keep state_0 the same object (views, graph)
             else:
                 self.state_0, self.state_1 = self.state_1, self.state_0
-        if cfg.terrain_wrap:
+        if cfg.wraps:
             wp.launch(
                 k.wrap_positions_kernel,
                 dim=n,
