@@ -89,7 +89,8 @@ class SimConfig:
     runaway_lin_speed: float = 6.0
     """Trunk speed [m/s] above which a robot counts as diverged and is put back like a non-finite one
     (:mod:`legged_thermal.sim.nonfinite`): over twice a fall's 2.6 m/s from the spawn height, five times
-    the fastest command. Training runs saw finite blow-ups at tens of m/s (docs/RESULTS.md, "Open")."""
+    the fastest command. Training runs saw finite blow-ups at tens of m/s (docs/RESULTS.md, "Robots that run
+    away")."""
 
     runaway_ang_speed: float = 100.0
     """Trunk or joint angular speed [rad/s] above which a robot counts as diverged (as above): about five
