@@ -39,6 +39,7 @@ from legged_thermal.envs.randomisation import RandomisationManager
 from legged_thermal.masks import assign_rows, masked_mean
 from legged_thermal.rewards import RewardManager, StepData
 from legged_thermal.sim import make_sim
+from legged_thermal.sim.config import FAST_TRUNK_MPS
 from legged_thermal.sim.observation import FirstOrderLag, quantise
 from legged_thermal.sim.rotations import quat_rotate_inverse
 from legged_thermal.thermal import ThermalNetwork
@@ -367,8 +368,11 @@ class A1ThermalEnv(VecEnv):
         lin_err = torch.linalg.vector_norm(data.command[:, :2] - data.base_lin_vel_b[:, :2], dim=1)
         log["tracking/lin_vel_xy_error"] = lin_err.mean()
         log["tracking/ang_vel_z_error"] = torch.abs(data.command[:, 2] - data.base_ang_vel_b[:, 2]).mean()
-        # The fastest trunk of the step: a robot over the simulator's runaway bound has been put back.
-        log["tracking/max_base_speed_mps"] = torch.linalg.vector_norm(data.base_lin_vel_b, dim=1).max()
+        # The fastest trunk of the step (a robot over the simulator's runaway bound has been put back), and
+        # how many robots are faster than walking.
+        speed = torch.linalg.vector_norm(data.base_lin_vel_b, dim=1)
+        log["tracking/max_base_speed_mps"] = speed.max()
+        log["tracking/fast_trunks"] = (speed > FAST_TRUNK_MPS).sum().float()
         # 1 when the simulator dropped contacts or constraint rows this step (its mean: the fraction of
         # such steps); a device tensor, read only when the logger reads the log.
         log["sim/contact_overflow"] = (self.sim.contact_overflow != 0).any().float()

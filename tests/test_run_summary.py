@@ -41,6 +41,7 @@ def write_part(run_dir: Path, first: int, iterations: int, start_offset_s: float
                 "Perf/total_fps": 1000.0 * (it + 1),
                 "thermal/max_temperature_C": hot,
                 "tracking/max_base_speed_mps": fast,
+                "tracking/fast_trunks": 2.0 if fast > 3.0 else 0.0,
                 "sim/nonfinite_resets": float(it % 2),
                 "tracking/lin_vel_xy_error": 0.5 / (it + 1),
             }
@@ -77,6 +78,7 @@ def test_summary_of_a_resumed_run(tmp_path: Path) -> None:
     assert summary["env_steps_per_s"] == {"median": 5500, "p10": 1900, "p90": 9100}
     assert summary["max_temperature_C"] == 150.0 and summary["iterations_with_a_motor_over_100C"] == 1
     assert summary["iterations_with_a_trunk_over_3mps"] == 2
+    assert summary["trunks_over_3mps_per_step"] == 0.4  # 2 robots in 2 of 10 iterations
     assert summary["put_back_robots_per_step"] == {"mean": 0.5, "max_iteration_mean": 1.0}
     assert summary["final_iteration"] == {
         "tracking/lin_vel_xy_error": 0.05,
@@ -89,3 +91,16 @@ def test_summary_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     main([str(run_dir)])
     printed = json.loads(capsys.readouterr().out)
     assert printed["wall_s_total"] is None and printed["seed"] == 3
+
+
+def test_a_log_without_the_fast_trunk_count_gives_null(tmp_path: Path) -> None:
+    """Runs logged before the count existed: null, not 0."""
+    run_dir = tmp_path / "old"
+    run_dir.mkdir()
+    (run_dir / "train_config.json").write_text(json.dumps({"runner": {"num_steps_per_env": 24}}))
+    (run_dir / "run_info.json").write_text(json.dumps({"date": START.isoformat(), "command": "train.py"}))
+    with McapWriter(run_dir / "train.mcap") as log:
+        log.log_scalars(TOPIC, 0.0, {"tracking/max_base_speed_mps": 1.0})
+    summary = summarise(run_dir)
+    assert summary["trunks_over_3mps_per_step"] is None
+    assert summary["put_back_robots_per_step"]["mean"] is None

@@ -7,10 +7,11 @@ The run folder is what ``train.py`` writes: ``run_info*.json`` (one per command;
 ``train*.mcap`` (every iteration's scalars, :func:`legged_thermal.eval.curves.load_run`) and rsl-rl's
 TensorBoard events, whose wall-clock stamps time each part: from its command's start (``run_info``'s date)
 to its first and its last logged iteration. ``--wall-s`` is the whole run's wall time as the job runner
-measured it (start-up to export, all parts); without it the total is null. The bounds are the training
-issue's: a motor above 100 C, a trunk above 3 m/s (the mean over an iteration's steps of the fastest of
-all robots, after the runaway bound of ``SimConfig`` has put back the robots beyond it), and how many
-robots per step were put back (non-finite or runaway states).
+measured it (start-up to export, all parts); without it the total is null. The bounds: a motor above
+100 C, a trunk above :data:`~legged_thermal.sim.config.FAST_TRUNK_MPS` (the iterations whose mean over
+their steps of the fastest of all robots passes it, after the runaway bound of ``SimConfig`` has put back
+the robots beyond that; and the robots per step past it, ``tracking/fast_trunks``, null in logs older than
+the count), and how many robots per step were put back (non-finite or runaway states).
 """
 
 from __future__ import annotations
@@ -27,11 +28,10 @@ import numpy as np
 from legged_thermal.cli import ArgumentParser, run_main
 from legged_thermal.errors import InputError
 from legged_thermal.eval.curves import load_run
+from legged_thermal.sim.config import FAST_TRUNK_MPS
 
 HOT_C = 100.0
 """A motor above this in a logged iteration is a simulation blown up, not heat [C]."""
-FAST_MPS = 3.0
-"""A trunk above this is not walking [m/s]."""
 FINAL_KEYS = (
     "tracking/lin_vel_xy_error",
     "tracking/ang_vel_z_error",
@@ -91,6 +91,13 @@ def percentiles(values: np.ndarray) -> dict[str, float] | None:
     return {"median": round(float(median)), "p10": round(float(p10)), "p90": round(float(p90))}
 
 
+def mean_or_null(values: np.ndarray | None) -> float | None:
+    """The mean of the finite values, rounded; null without any (or without the scalar)."""
+    if values is None or not np.isfinite(values).any():
+        return None
+    return round(float(np.nanmean(np.where(np.isfinite(values), values, np.nan))), 3)
+
+
 def finite_max(values: np.ndarray) -> float | None:
     """The largest finite value, rounded; null without any."""
     values = values[np.isfinite(values)]
@@ -131,9 +138,10 @@ def summarise(run_dir: str | os.PathLike[str], wall_s: float | None = None) -> d
         "max_temperature_C": finite_max(temperature),
         "iterations_with_a_motor_over_100C": int(np.sum(temperature > HOT_C)),
         "max_base_speed_mps": finite_max(speed),
-        "iterations_with_a_trunk_over_3mps": int(np.sum(speed > FAST_MPS)),
+        "iterations_with_a_trunk_over_3mps": int(np.sum(speed > FAST_TRUNK_MPS)),
+        "trunks_over_3mps_per_step": mean_or_null(scalars.get("tracking/fast_trunks")),
         "put_back_robots_per_step": {
-            "mean": round(float(np.nanmean(resets)), 3) if np.isfinite(resets).any() else None,
+            "mean": mean_or_null(resets),
             "max_iteration_mean": finite_max(resets),
         },
         "final_iteration": {

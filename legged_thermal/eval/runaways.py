@@ -39,9 +39,8 @@ from legged_thermal.cli import (
     positive_int,
     run_main,
 )
+from legged_thermal.sim.config import FAST_TRUNK_MPS
 
-FAST_MPS = 3.0
-"""Default trunk speed [m/s] above which a robot is not walking (the training issue's bound)."""
 ACTION_STD = 0.34
 """Default exploration noise on the actions: the mean std seed 1 of ``a1_thermal`` ended its training with
 (``docs/results/train_logs/a1_thermal-s1-recipe2.mcap``, ``Policy/mean_std``)."""
@@ -197,7 +196,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument(
         "--action-std", type=non_negative_float, default=ACTION_STD, help="noise on the actions [-]"
     )
-    parser.add_argument("--fast", type=positive_float, default=FAST_MPS, help="trunk speed bound [m/s]")
+    parser.add_argument("--fast", type=positive_float, default=FAST_TRUNK_MPS, help="trunk speed bound [m/s]")
     parser.add_argument("--events", type=non_negative_int, default=100, help="events kept in full")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     parser.add_argument("--seed", type=int, default=0)

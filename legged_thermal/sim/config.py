@@ -7,6 +7,12 @@ from dataclasses import dataclass
 from legged_thermal.config import check_fields
 from legged_thermal.sim.robot import ROBOT_MODELS
 
+FAST_TRUNK_MPS = 3.0
+"""A trunk faster than this is not walking [m/s]: 2.5 times the fastest command, under the runaway bound
+(:attr:`SimConfig.runaway_lin_speed`). Training logs how many robots pass it per step, and
+``eval.runaways`` finds them; a robot falling under a strong push may (docs/RESULTS.md, "Robots that run
+away")."""
+
 PLANE_CAPACITY = (24, 128)
 """(nconmax, njmax) per world on the plane: 4 feet (1 contact each), the trunk box (<= 8) and 4 thigh
 capsules (<= 2 each); 24 pyramidal contacts x 4 rows and the joint-limit rows."""
