@@ -93,9 +93,8 @@ def percentiles(values: np.ndarray) -> dict[str, float] | None:
 
 def mean_or_null(values: np.ndarray | None) -> float | None:
     """The mean of the finite values, rounded; null without any (or without the scalar)."""
-    if values is None or not np.isfinite(values).any():
-        return None
-    return round(float(np.nanmean(np.where(np.isfinite(values), values, np.nan))), 3)
+    values = np.zeros(0) if values is None else values[np.isfinite(values)]
+    return round(float(values.mean()), 3) if values.size else None
 
 
 def finite_max(values: np.ndarray) -> float | None:

@@ -62,8 +62,8 @@ def full_range_env(
 
     cfg = build(TaskConfig, TASKS.get(task).files(), [f"env.num_envs={num_envs}", f"seed={seed}", *overrides])
     env = A1ThermalEnv(cfg, device=device, backend=backend)
-    env.common_step_counter = max(cfg.env.randomisation_ramp_steps, 1)
-    env._update_curriculum()
+    env.common_step_counter = max(cfg.env.randomisation_ramp_steps, 1)  # the clocks keep the full ranges
+    env.randomisation.set_curriculum(1.0)  # for the draws below, before the first step's clocks
     env.randomisation.track()
     env.randomisation.apply("startup", env, env.all_envs)
     env.reset_envs(env.all_envs)
@@ -145,17 +145,15 @@ def survey(
             counts["fast"] += picked[1]
             counts["all"] += n
             fast_robot_steps += int(over.sum())
-            max_speed = max(max_speed, float(now[~put_back].max()) if (~put_back).any() else 0.0)
+            max_speed = max(max_speed, float(now.masked_fill(put_back, 0.0).max()))
             for kind, mask, values in (("put_back", put_back, before), ("fast", crossing, features)):
                 for i in mask.nonzero().flatten().tolist()[: max(max_events - len(events), 0)]:
                     row = {key: round(float(value[i]), 4) for key, value in values.items()}
                     events.append({"step": step, "robot": i, "kind": kind, **row})
-            was_fast = torch.where(put_back, False, was_fast | over)
-            speed = torch.where(put_back, 0.0, now)
             env.advance_clocks()
-            obs, _, dones, _ = env.finish_step(physics)
-            was_fast &= ~dones
-            speed = torch.where(dones, 0.0, speed)
+            obs, _, dones, _ = env.finish_step(physics)  # the robots put back are among the done ones
+            was_fast = (was_fast | over) & ~dones
+            speed = torch.where(dones, 0.0, now)
             previous = {key: value.clone() for key, value in robot_features(env, speed).items()}
     env_steps = counts["all"]
     means = {

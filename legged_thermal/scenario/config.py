@@ -92,11 +92,11 @@ def scenario_overrides(scenario: Scenario) -> list[str]:
     from legged_thermal.sim.config import SimConfig
 
     vx, vy, yaw = scenario.command
-    # The evaluation's own grid, whatever the task trains on: the default spacing (plain MuJoCo computes in
-    # double precision, where the spread is no matter).
     ground = ['sim.terrain="plane"']
     if scenario.terrain == "rough":
         ground = ['sim.terrain="heightfield"', "sim.terrain_wrap=true"]
+    # The evaluation's own grid, whatever the task trains on: the default spacing (plain MuJoCo computes in
+    # double precision, where the spread is no matter).
     ground.append(f"sim.env_spacing={SimConfig.env_spacing}")
     return [
         f"env.num_envs={scenario.num_envs}",
