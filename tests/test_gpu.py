@@ -76,7 +76,7 @@ def test_training_with_both_graphs_learns(tmp_path: Path) -> None:
         runner = make_runner(env, cfg.train, tmp_path, on_iteration=lambda it, s: stats.append(s))
     before = [p.detach().clone() for p in runner.alg.actor.parameters()]
     runner.learn(3, init_at_random_ep_len=True)
-    after = list(runner.alg.actor.parameters())
+    after = [p.detach() for p in runner.alg.actor.parameters()]
     assert len(stats) == 3
     losses = {k: v for k, v in stats[-1].items() if k.startswith("Loss/")}
     assert losses and all(math.isfinite(v) for v in losses.values()), losses
