@@ -15,12 +15,13 @@
 # checkpoint and an export). CMD replaces `python`, e.g. "torchrun --standalone --nproc_per_node=1".
 # TRAIN_ARGS go to every run's train.py, e.g. --preset robust_finetune --max-iterations 5000.
 #
-# On a GPU the simulator's kernels are compiled once before the runs start (about 2.5 minutes on a fresh
-# machine, seconds when cached), so that runs side by side do not compile them at the same time. Each
-# run's console goes to RUNS/TASK/NAME.log, and each run is packed into DIR/TASK-NAME.tar.gz (its folder
-# with the last checkpoint only, and the log; default DIR logs/packed), failed or not. Exit status 1 if
-# a run failed, 2 for bad arguments. Paths are relative to the project root. A copy of the tree without
-# .git records its commit as "unknown" unless LEGGED_THERMAL_GIT_COMMIT is set (docs/TRAINING.md).
+# On a GPU the simulator's kernels are compiled once before the runs start (minutes on a fresh machine,
+# seconds when cached: docs/TRAINING.md), so that runs side by side do not compile them at the same
+# time. Each run's console goes to RUNS/TASK/NAME.log, and each run is packed into DIR/TASK-NAME.tar.gz
+# (its folder with the last checkpoint only, and the log; default DIR logs/packed), failed or not. Exit
+# status 1 if a run failed, 2 for bad arguments. Paths are relative to the project root. A copy of the
+# tree without .git records its commit as "unknown" unless LEGGED_THERMAL_GIT_COMMIT is set
+# (docs/TRAINING.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/runs.sh
