@@ -126,7 +126,11 @@ def export_only(args: argparse.Namespace, cfg: TaskConfig, device: str) -> int:
     runner.load(checkpoint)
     ranges = env.cfg.env.commands.ranges
     path = export_policy(
-        runner.alg.get_policy(), env.policy_spec(), checkpoint.parent / "exported", command_ranges=ranges
+        runner.alg.get_policy(),
+        env.policy_spec(),
+        checkpoint.parent / "exported",
+        command_ranges=ranges,
+        mirror_averaged=cfg.train.policy.mirror_averaged_export,
     )
     print(f"exported {checkpoint} to {path} (+ policy.json)")
     return 0

@@ -11,9 +11,11 @@ from learning_fakes import FakeEnv, small_cfg
 from tensordict import TensorDict
 
 from legged_thermal.learning.config import PPOConfig, SymmetryConfig, TrainConfig
+from legged_thermal.learning.export import export_policy, load_exported_policy
 from legged_thermal.learning.models import HIO_CODE_KEY, HIO_TARGET_KEY
 from legged_thermal.learning.runner import make_runner, train
 from legged_thermal.learning.symmetry import (
+    VECTOR_SIGNS,
     frame_mirror,
     mirror_a1,
     mirror_actions,
@@ -161,3 +163,43 @@ def test_the_joint_mirror_mirrors_the_a1_model() -> None:
     reflect = torch.tensor([1.0, -1.0, 1.0], dtype=torch.float64)
     for leg, partner in (("FR", "FL"), ("FL", "FR"), ("RR", "RL"), ("RL", "RR")):
         torch.testing.assert_close(mirrored[leg], original[partner] * reflect, atol=1e-9, rtol=0)
+
+
+def test_the_mirror_averaged_export_is_the_mean_of_the_policy_and_its_mirror_image(tmp_path: Path) -> None:
+    """Exactly symmetric: acting on a mirrored history gives the mirrored actions (and velocity estimate),
+    where the plain export of the same random actor does not; each output is the closed-form mean of the
+    two halves, and the ONNX file computes the same."""
+    env = FakeA1Env()
+    actor = make_runner(env, small_cfg(), None).alg.get_policy().eval()
+    plain, _ = load_exported_policy(export_policy(actor, env.policy_spec(), tmp_path / "plain"))
+    path = export_policy(actor, env.policy_spec(), tmp_path / "averaged", mirror_averaged=True)
+    averaged, spec = load_exported_policy(path, env.policy_spec())
+    assert (
+        spec["mirror_averaged"]
+        and not json.loads((tmp_path / "plain" / "policy.json").read_text())["mirror_averaged"]
+    )
+    history = torch.randn(16, 6 * len(NAMES))
+    mirrored = mirror_observations(TensorDict({"policy": history}, batch_size=[16]), NAMES)["policy"]
+    flip = torch.tensor(VECTOR_SIGNS)
+    with torch.no_grad():
+        torch.testing.assert_close(averaged(mirrored), mirror_actions(averaged(history), JOINTS))
+        torch.testing.assert_close(
+            averaged.estimate_velocity(mirrored), averaged.estimate_velocity(history) * flip
+        )
+        assert not torch.allclose(plain(mirrored), mirror_actions(plain(history), JOINTS), atol=1e-3)
+        mean = 0.5 * (plain(history) + mirror_actions(plain(mirrored), JOINTS))
+        torch.testing.assert_close(averaged(history), mean)
+        velocity = 0.5 * (plain.estimate_velocity(history) + plain.estimate_velocity(mirrored) * flip)
+        torch.testing.assert_close(averaged.estimate_velocity(history), velocity)
+    onnx_reference = pytest.importorskip("onnx.reference")
+    session = onnx_reference.ReferenceEvaluator(str(tmp_path / "averaged" / "policy.onnx"))
+    (onnx_actions,) = session.run(None, {"obs_history": history.numpy()})
+    torch.testing.assert_close(torch.from_numpy(onnx_actions), mean, rtol=1e-4, atol=1e-5)
+
+
+def test_mirror_averaging_needs_the_joint_names(tmp_path: Path) -> None:
+    env = FakeA1Env()
+    actor = make_runner(env, small_cfg(), None).alg.get_policy()
+    spec = {k: v for k, v in env.policy_spec().items() if k != "joint_names"}
+    with pytest.raises(ValueError, match="mirror_averaged needs the spec's joint_names"):
+        export_policy(actor, spec, tmp_path, mirror_averaged=True)

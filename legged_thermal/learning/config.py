@@ -151,6 +151,9 @@ class PolicyConfig:
     """Running mean/std normalisation of the actor input (the history); exported with the policy."""
     critic_obs_normalization: bool = False
     """Running mean/std normalisation of the critic input."""
+    mirror_averaged_export: bool = False
+    """Export the mean of the actor and its mirror image, an exactly left-right symmetric policy
+    (:class:`~legged_thermal.learning.symmetry.MirrorAveragedPolicy`); training is unchanged."""
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("init_noise_std",))

@@ -6,8 +6,9 @@ Files written by :func:`export_policy` into ``out_dir``:
 the
   history is the raw ``policy`` observation (newest frame first); normalisation, when enabled, is inside. An
   HIO export also has ``estimate_velocity(obs_history) -> (B, 3)`` [m/s].
-- ``policy.json``: the environment's ``policy_spec()`` plus ``format_version``, ``obs_dim``, ``has_encoder``
-  and ``command_ranges`` (the velocity ranges it was trained on, that a controller holds commands to).
+- ``policy.json``: the environment's ``policy_spec()`` plus ``format_version``, ``obs_dim``, ``has_encoder``,
+  ``mirror_averaged`` and ``command_ranges`` (the velocity ranges it was trained on, that a controller holds
+  commands to).
 - ``policy.onnx``: the same function (input ``obs_history``, output ``actions``), only if ``onnx`` is
 installed.
 
@@ -38,6 +39,7 @@ from legged_thermal.learning.checkpoint import (
     to_json_value,
 )
 from legged_thermal.learning.models import HIOActor
+from legged_thermal.learning.symmetry import MirrorAveragedPolicy
 
 POLICY_FORMAT_VERSION = 1
 """Version of the exported policy format (``policy.json`` and the module's signature)."""
@@ -52,6 +54,7 @@ def export_policy(
     out_dir: str | os.PathLike,
     *,
     command_ranges: dict[str, list[float]] | None = None,
+    mirror_averaged: bool = False,
 ) -> Path:
     """Write ``policy.pt``, ``policy.json`` and (if onnx is importable) ``policy.onnx`` to ``out_dir``.
 
@@ -61,12 +64,15 @@ def export_policy(
         out_dir: Output directory (created).
         command_ranges: The trained command ranges (:attr:`~legged_thermal.envs.config.CommandConfig.ranges`);
             None: those of the spec's ``task`` in the package, if it names one.
+        mirror_averaged: Export the mean of the actor and its mirror image
+            (:class:`~legged_thermal.learning.symmetry.MirrorAveragedPolicy`; an HIO actor only).
 
     Returns:
         Path of ``policy.pt``.
 
     Raises:
-        ValueError: The spec lacks a required key or does not match the actor's input/output sizes.
+        ValueError: The spec lacks a required key or does not match the actor's input/output sizes, or
+            ``mirror_averaged`` is asked of an actor without the HIO encoder.
     """
     missing = [key for key in REQUIRED_SPEC_KEYS if key not in spec]
     if missing:
@@ -85,8 +91,18 @@ def export_policy(
             f"{actor_model.history_length}; the spec says {spec['obs_frame_dim']}, {spec['history_length']}."
         )
 
+    if mirror_averaged and not isinstance(actor_model, HIOActor):
+        raise ValueError(f"mirror_averaged needs an HIO actor; got {type(actor_model).__name__}.")
+    if mirror_averaged and "joint_names" not in spec:
+        raise ValueError(f"mirror_averaged needs the spec's joint_names; it has {sorted(spec)}.")
+
+    def export_module(module: torch.nn.Module) -> torch.nn.Module:
+        if mirror_averaged:
+            module = MirrorAveragedPolicy(module, spec["obs_names"], spec["joint_names"])
+        return module.to("cpu").eval()
+
     out_dir = Path(out_dir)
-    module = actor_model.as_jit().to("cpu").eval()
+    module = export_module(actor_model.as_jit())
     num_actions = module(torch.zeros(1, obs_dim)).shape[-1]
     if num_actions != spec["num_actions"]:
         raise ValueError(f"The actor outputs {num_actions} actions; the spec says {spec['num_actions']}.")
@@ -98,6 +114,7 @@ def export_policy(
         "format_version": POLICY_FORMAT_VERSION,
         "obs_dim": obs_dim,
         "has_encoder": isinstance(actor_model, HIOActor),
+        "mirror_averaged": mirror_averaged,
     }
     if command_ranges is None and "task" in spec:
         from legged_thermal.envs.tasks import TASKS
@@ -109,7 +126,7 @@ def export_policy(
     text = json.dumps(document, indent=2, sort_keys=True) + "\n"
     atomic_write(out_dir / "policy.json", lambda f: f.write(text.encode()))
     if importlib.util.find_spec("onnx") is not None:
-        _export_onnx(actor_model, obs_dim, out_dir / "policy.onnx")
+        _export_onnx(export_module(actor_model.as_onnx(verbose=False)), obs_dim, out_dir / "policy.onnx")
     return policy_path
 
 
@@ -186,9 +203,8 @@ def load_exported_policy(
     return module, spec
 
 
-def _export_onnx(actor_model: MLPModel, obs_dim: int, path: Path) -> None:
-    """ONNX export (optional: a failure only warns)."""
-    module = actor_model.as_onnx(verbose=False).to("cpu").eval()
+def _export_onnx(module: torch.nn.Module, obs_dim: int, path: Path) -> None:
+    """ONNX export of the CPU module (optional: a failure only warns)."""
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         torch.onnx.export(

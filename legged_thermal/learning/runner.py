@@ -310,7 +310,11 @@ def train(
         commands = getattr(getattr(getattr(env, "cfg", None), "env", None), "commands", None)
         ranges = commands.ranges if commands is not None else None  # the env's, --set included
         policy = export_policy(
-            runner.alg.get_policy(), export_spec, log_dir / "exported", command_ranges=ranges
+            runner.alg.get_policy(),
+            export_spec,
+            log_dir / "exported",
+            command_ranges=ranges,
+            mirror_averaged=cfg.policy.mirror_averaged_export,
         )
     return TrainResult(
         first,

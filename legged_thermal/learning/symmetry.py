@@ -14,6 +14,10 @@ velocity and the external force, whose y components change sign. HIOPPO's extra 
 target (frame and base velocity) mirrors like the critic's start; the encoder output recorded at sampling
 time has no mirror image, so the mirrored rows carry NaN and the actor re-encodes them from the mirrored
 history (:meth:`~legged_thermal.learning.models.HIOActor.get_latent`).
+
+:class:`MirrorAveragedPolicy` makes an export exactly symmetric: it acts as the mean of the policy and its
+mirror image, ``(pi(o) + M pi(M o)) / 2``, where the losses above only ask for it (docs/LEARNING.md,
+"Mirror symmetry").
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict
+from torch import nn
 
 from legged_thermal.learning.models import HIO_CODE_KEY, HIO_TARGET_KEY
 
@@ -122,3 +127,50 @@ def mirror_a1(
     if actions is not None:
         actions = torch.cat([actions, mirror_actions(actions, spec["joint_names"])], dim=0)
     return obs, actions
+
+
+class MirrorAveragedPolicy(nn.Module):
+    """An HIO export made left-right symmetric: ``(pi(o) + M pi(M o)) / 2`` for the mirror ``M`` of the
+    observation history (every frame) and of the actions, and the same mean for the velocity estimate.
+
+    For any policy the result commutes with the mirror exactly (the mirror is an involution), so on a
+    left-right symmetric robot a straight command gives no mean turn; for a policy trained with the mirror
+    loss both halves are close, and the mean changes its actions little. Same interface as
+    :class:`~legged_thermal.learning.models.HIOPolicyExport` (TorchScript and ONNX).
+    """
+
+    def __init__(self, policy: nn.Module, obs_names: Sequence[str], joint_names: Sequence[str]) -> None:
+        """Wrap ``policy`` (``forward`` and ``estimate_velocity`` on histories of frames named ``obs_names``,
+        actions in ``joint_names`` order)."""
+        super().__init__()
+        obs_source, obs_sign = frame_mirror(tuple(obs_names))
+        action_source, action_sign = frame_mirror(tuple(f"last_action/{joint}" for joint in joint_names))
+        self.policy = policy
+        self.frame_dim = len(obs_source)
+        self.register_buffer("obs_source", torch.tensor(obs_source))
+        self.register_buffer("obs_sign", torch.tensor(obs_sign))
+        self.register_buffer("action_source", torch.tensor(action_source))
+        self.register_buffer("action_sign", torch.tensor(action_sign))
+        self.register_buffer("velocity_sign", torch.tensor(VECTOR_SIGNS))
+        self.input_names = ["obs_history"]
+        self.output_names = ["actions"]
+
+    def mirror_history(self, obs_history: torch.Tensor) -> torch.Tensor:
+        """The mirror image of histories (B, H*F): each frame mirrored in place."""
+        frames = obs_history.reshape(obs_history.shape[0], -1, self.frame_dim)
+        return (frames.index_select(2, self.obs_source) * self.obs_sign).reshape(obs_history.shape)
+
+    def forward(self, obs_history: torch.Tensor) -> torch.Tensor:
+        """Mean actions (B, A) of the policy and its mirror image."""
+        mirrored = self.policy(self.mirror_history(obs_history)).index_select(1, self.action_source)
+        return 0.5 * (self.policy(obs_history) + mirrored * self.action_sign)
+
+    @torch.jit.export
+    def estimate_velocity(self, obs_history: torch.Tensor) -> torch.Tensor:
+        """Mean base-velocity estimate [m/s] (B, 3) of the policy's encoder and its mirror image."""
+        mirrored = self.policy.estimate_velocity(self.mirror_history(obs_history)) * self.velocity_sign
+        return 0.5 * (self.policy.estimate_velocity(obs_history) + mirrored)
+
+    @torch.jit.export
+    def reset(self) -> None:
+        """No recurrent state (kept for rsl-rl's export interface)."""
