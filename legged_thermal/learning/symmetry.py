@@ -160,16 +160,20 @@ class MirrorAveragedPolicy(nn.Module):
         frames = obs_history.reshape(obs_history.shape[0], -1, self.frame_dim)
         return (frames.index_select(2, self.obs_source) * self.obs_sign).reshape(obs_history.shape)
 
+    def both(self, obs_history: torch.Tensor) -> torch.Tensor:
+        """The histories and their mirror images in one batch (2B, H*F), for one pass of the policy."""
+        return torch.cat([obs_history, self.mirror_history(obs_history)], dim=0)
+
     def forward(self, obs_history: torch.Tensor) -> torch.Tensor:
         """Mean actions (B, A) of the policy and its mirror image."""
-        mirrored = self.policy(self.mirror_history(obs_history)).index_select(1, self.action_source)
-        return 0.5 * (self.policy(obs_history) + mirrored * self.action_sign)
+        actions, mirrored = self.policy(self.both(obs_history)).chunk(2, dim=0)
+        return 0.5 * (actions + mirrored.index_select(1, self.action_source) * self.action_sign)
 
     @torch.jit.export
     def estimate_velocity(self, obs_history: torch.Tensor) -> torch.Tensor:
         """Mean base-velocity estimate [m/s] (B, 3) of the policy's encoder and its mirror image."""
-        mirrored = self.policy.estimate_velocity(self.mirror_history(obs_history)) * self.velocity_sign
-        return 0.5 * (self.policy.estimate_velocity(obs_history) + mirrored)
+        velocity, mirrored = self.policy.estimate_velocity(self.both(obs_history)).chunk(2, dim=0)
+        return 0.5 * (velocity + mirrored * self.velocity_sign)
 
     @torch.jit.export
     def reset(self) -> None:
