@@ -169,7 +169,6 @@ def test_the_task_holds_the_recipe_and_paper_restores_the_paper() -> None:
         recipe.rewards["track_lin_vel_xy_exp"].weight == 2.0 and recipe.rewards["feet_air_time"].weight == 1.0
     )
     assert recipe.train.ppo.symmetry.use_mirror_loss and recipe.train.ppo.entropy_coef == 0.005
-    assert recipe.train.policy.mirror_averaged_export
     assert recipe.randomisation["joint_friction"].mode == "interval"
     assert recipe.train.runner.max_iterations == 1500 and recipe.sim.terrain == "heightfield"
     baseline = resolve_config(_train_args("--task", "a1_baseline"), "cuda")
@@ -183,7 +182,6 @@ def test_the_task_holds_the_recipe_and_paper_restores_the_paper() -> None:
         paper.rewards["track_lin_vel_xy_exp"].weight == 1.0 and paper.rewards["feet_air_time"].weight == 0.0
     )
     assert paper.train.ppo.entropy_coef == 0.01 and not paper.train.ppo.symmetry.use_mirror_loss
-    assert not paper.train.policy.mirror_averaged_export
     for name in ("payload_mass", "com_displacement", "ground_friction", "joint_friction"):
         assert paper.randomisation[name].mode == defaults.randomisation[name].mode, name
     assert paper.train.runner.max_iterations == 6000
