@@ -72,7 +72,8 @@ def export_policy(
 
     Raises:
         ValueError: The spec lacks a required key or does not match the actor's input/output sizes, or
-            ``mirror_averaged`` is asked of an actor without the HIO encoder.
+            ``mirror_averaged`` is asked of an actor without the HIO encoder or a spec without
+            ``joint_names``.
     """
     missing = [key for key in REQUIRED_SPEC_KEYS if key not in spec]
     if missing:
