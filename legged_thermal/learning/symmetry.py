@@ -110,9 +110,14 @@ def mirror_observations(obs: TensorDict, frame_names: Sequence[str]) -> TensorDi
     return out
 
 
+def action_mirror(joint_names: Sequence[str]) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    """:func:`frame_mirror`'s ``(source, sign)`` for joint actions in ``joint_names`` order."""
+    return frame_mirror(tuple(f"last_action/{joint}" for joint in joint_names))
+
+
 def mirror_actions(actions: torch.Tensor, joint_names: Sequence[str]) -> torch.Tensor:
     """The mirror image of a batch of joint actions (B, 12), joints in ``joint_names`` order."""
-    source, sign = frame_mirror(tuple(f"last_action/{joint}" for joint in joint_names))
+    source, sign = action_mirror(joint_names)
     return _mirror_rows(actions, source, sign, len(source))
 
 
@@ -144,7 +149,7 @@ class MirrorAveragedPolicy(nn.Module):
         actions in ``joint_names`` order)."""
         super().__init__()
         obs_source, obs_sign = frame_mirror(tuple(obs_names))
-        action_source, action_sign = frame_mirror(tuple(f"last_action/{joint}" for joint in joint_names))
+        action_source, action_sign = action_mirror(joint_names)
         self.policy = policy
         self.frame_dim = len(obs_source)
         self.register_buffer("obs_source", torch.tensor(obs_source))
