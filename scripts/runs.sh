@@ -17,7 +17,8 @@ pack_run() {
   [ -f "$runs/$task/$name.log" ] && members+=("$name.log")
   [ ${#members[@]} -gt 0 ] || { echo "nothing to pack for $task/$name"; return 0; }
   mkdir -p "$out"
-  tar -cf "$tarball" -C "$runs/$task" --exclude='model_*.pt' "${members[@]}"
+  # A running job may append to its logs meanwhile: tar's status 1 ("file changed as we read it") is fine.
+  tar -cf "$tarball" -C "$runs/$task" --warning=no-file-changed --exclude='model_*.pt' "${members[@]}" || [ $? -eq 1 ]
   if last=$(last_checkpoint "$runs" "$task" "$name"); then
     tar -rf "$tarball" -C "$runs/$task" "$name/$(basename "$last")"
   fi
