@@ -3,6 +3,7 @@ run from its tarball (CPU, plain MuJoCo, tiny runs)."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import tarfile
 from pathlib import Path
@@ -67,6 +68,44 @@ def test_a_packed_run_keeps_its_last_checkpoint_and_unpacks(tmp_path: Path) -> N
     assert unpacked.returncode == 0 and "unpacked:" in unpacked.stdout, unpacked.stderr
     run = tmp_path / "back" / "a1_thermal" / "s1"
     assert (run / "model_100.pt").read_bytes() == b"checkpoint 100" and not (run / "model_50.pt").exists()
+
+
+@pytest.mark.parametrize(("status", "packs"), [(1, True), (2, False)])
+def test_packing_a_run_that_writes_meanwhile_succeeds(tmp_path: Path, status: int, packs: bool) -> None:
+    """GNU tar's status 1 ("file changed as we read it", a running job appending to its log) still packs;
+    any other failure of tar fails the pack. A stand-in tar on the PATH runs the real one, then reports."""
+    fake_run(tmp_path / "runs", "a1_thermal", "s1", (0, 50))
+    real = subprocess.run(["bash", "-c", "command -v tar"], capture_output=True, text=True).stdout.strip()
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "tar").write_text(
+        f'#!/usr/bin/env bash\n"{real}" "$@" || exit\n'
+        f'[ "$1" = -cf ] && {{ echo "tar: file changed as we read it" >&2; exit {status}; }}; exit 0\n'
+    )
+    (bin_dir / "tar").chmod(0o755)
+    packed = subprocess.run(
+        [
+            "bash",
+            "scripts/pack_runs.sh",
+            "--runs",
+            str(tmp_path / "runs"),
+            "--out",
+            str(tmp_path / "out"),
+            "a1_thermal",
+            "s1",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}"},
+    )
+    assert (packed.returncode == 0) is packs, packed.stderr
+    tarball = tmp_path / "out" / "a1_thermal-s1.tar.gz"
+    assert tarball.exists() is packs
+    if packs:
+        with tarfile.open(tarball) as tar:
+            assert "s1/model_50.pt" in tar.getnames()
 
 
 def test_train_seeds_resumes_a_run_from_its_tarball(tmp_path: Path) -> None:
