@@ -9,8 +9,8 @@ On CUDA, ``env``, ``train`` and ``all`` also measure the CUDA-graph settings (``
 ``train.ppo.graph_update``) in the same process, after the eager ones, and report both and their ratio
 (``graph_*`` keys); ``train`` and ``all`` also check one rollout and one update eagerly and captured from
 the same state (``graph_check``, :mod:`legged_thermal.bench_graphs`). ``--eager-only`` skips them; on a CPU
-they are skipped with a note. ``pair`` trains the task eagerly twice and with both graph settings from
-the same seed, to show that the graphs learn as eager training does (:func:`bench_pair`).
+they are skipped with a note. ``pair`` trains the task eagerly ``--eager-runs`` times and with both graph
+settings from the same seed, to show that the graphs learn as eager training does (:func:`bench_pair`).
 """
 
 from __future__ import annotations
@@ -366,32 +366,44 @@ def bench_all(args: argparse.Namespace) -> dict[str, Any]:
 
 def bench_pair(args: argparse.Namespace) -> dict[str, Any]:
     """The graphs' learning against eager learning: ``--warmup-iterations`` + ``--iterations`` PPO
-    iterations of the task three times in one process, each on a fresh env from the same seed: eagerly,
-    eagerly again (the run-to-run spread), and with both graph settings (CUDA only), then
-    :func:`~legged_thermal.bench_graphs.pair_verdict` over their rewards and tracking errors."""
+    iterations of the task ``--eager-runs`` times eagerly (``eager_1`` ...: the run-to-run spread) and once
+    with both graph settings (``graphs``, CUDA only) in one process, each on a fresh env from the same seed,
+    then :func:`~legged_thermal.bench_graphs.pair_verdict` over their rewards and tracking errors.
+    ``graph_speedup`` is the graph run's env steps per second over the eager runs' mean."""
     import gc
 
+    plan = [(f"eager_{i}", False) for i in range(1, args.eager_runs + 1)]
+    if bench_graphs.graphs_wanted(args):
+        plan.append(("graphs", True))
     runs: dict[str, dict[str, Any]] = {}
-    for name, graphs in (("eager", False), ("eager_again", False), ("graphs", True)):
-        if graphs and not bench_graphs.graphs_wanted(args):
-            break
+    for name, graphs in plan:
         env = _make_env(args)
         runs[name] = _train_run(args, env, graphs=graphs)
         del env
         gc.collect()
-    speedup = None
-    if "graphs" in runs:
-        speedup = runs["graphs"]["env_steps_per_s"] / runs["eager"]["env_steps_per_s"]
+    rates = {name: run["env_steps_per_s"] for name, run in runs.items()}
+    eager_rate = sum(rate for name, rate in rates.items() if name != "graphs") / args.eager_runs
     return {
         **_header(args, "pair"),
         "iterations": args.warmup_iterations + args.iterations,
         "graphs": None if "graphs" in runs else bench_graphs.CPU_NOTE,
-        "env_steps_per_s": {name: run["env_steps_per_s"] for name, run in runs.items()},
-        "graph_speedup": speedup,
+        "env_steps_per_s": rates,
+        "graph_speedup": rates["graphs"] / eager_rate if "graphs" in rates else None,
         "verdict": bench_graphs.pair_verdict({name: run["per_iteration"] for name, run in runs.items()}),
         "per_iteration": {name: run["per_iteration"] for name, run in runs.items()},
         "gpu_memory_used_gb": _gpu_memory_used_gb(args.device),
     }
+
+
+def _eager_runs(text: str) -> int:
+    """An argparse type: an integer >= 2 (one eager run has no spread to judge the graph run by)."""
+    try:
+        runs = int(text)
+    except ValueError:
+        runs = 0
+    if runs < 2:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
+    return runs
 
 
 MODES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
@@ -421,6 +433,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--warmup-iterations", type=non_negative_int, default=2, help="train mode: untimed iterations"
+    )
+    parser.add_argument(
+        "--eager-runs", type=_eager_runs, default=3, help="pair mode: eager runs beside the graph run (>= 2)"
     )
     parser.add_argument("--profile", action="store_true", help="env mode: time the parts of a step")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")

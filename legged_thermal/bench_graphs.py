@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -44,35 +45,66 @@ PAIR_KEYS = ("Train/mean_reward", "tracking/lin_vel_xy_error")
 """What the eager/graphs pair compares: the learning, not the speed."""
 PAIR_WINDOW = 10
 """The pair compares the mean of each run's last this many iterations."""
+PAIR_LEVEL = 0.95
+"""The level of the pair's prediction interval: a graph run that learns as the eager runs do fails a key
+5 % of the time. A bound set by two eager runs' spread (within it, widened by it) failed 1/3 of such runs
+per key: two runs cannot estimate a spread. Student's t widens the interval for the few runs behind it."""
 
 
-def pair_verdict(runs: dict[str, dict[str, list[float]]]) -> dict[str, Any]:
-    """Whether the graph run learnt as the eager runs did: per :data:`PAIR_KEYS`, the mean of the last
-    :data:`PAIR_WINDOW` iterations of ``runs["graphs"]`` within the spread of ``runs["eager"]`` and
-    ``runs["eager_again"]`` (no further from the interval between them than they are apart). A key
-    without finite values in every run, or no graph run, gives ``within_spread`` null, and so ``passed``."""
+def _tail_mean(logged: list[float | None]) -> float | None:
+    """The mean of the finite values among the last :data:`PAIR_WINDOW` logged; None when there are none."""
     import numpy as np
 
+    values = np.asarray([np.nan if v is None else v for v in logged[-PAIR_WINDOW:]], dtype=float)
+    values = values[np.isfinite(values)]
+    return float(values.mean()) if values.size else None
+
+
+def pair_verdict(runs: dict[str, dict[str, list[float | None]]]) -> dict[str, Any]:
+    """Whether the graph run learnt as the eager runs did, a test at :data:`PAIR_LEVEL` per :data:`PAIR_KEYS`.
+
+    Each run's tail is the mean of its last :data:`PAIR_WINDOW` finite values. Over the N eager runs' tails,
+    their mean and sample standard deviation s give the two-sided prediction interval for one more run from
+    the same (normal) distribution, mean +- t * s * sqrt(1 + 1/N), t Student's quantile at
+    (1 + PAIR_LEVEL) / 2 with N - 1 degrees of freedom; the graph run's tail is within or not.
+
+    Args:
+        runs: Each run's logged values per key, by name: ``"graphs"`` the graph run, every other an eager run.
+
+    Returns:
+        ``level``, ``window``, ``eager_runs`` (N) and per key (``metrics``) the ``tails`` by run, ``mean``,
+        ``sd``, ``half_width``, ``low``, ``high`` and ``within``; ``passed``, whether every key is within.
+        Fewer than 2 eager tails give no interval (nulls); that or no graph tail gives ``within`` null, and
+        so ``passed``.
+    """
+    import numpy as np
+    from scipy.stats import t
+
+    eager = [name for name in runs if name != "graphs"]
     metrics: dict[str, dict[str, Any]] = {}
     for key in PAIR_KEYS:
-        tails: dict[str, float | None] = {}
-        for name in ("eager", "eager_again", "graphs"):
-            logged = runs.get(name, {}).get(key, [])
-            values = np.asarray([np.nan if v is None else v for v in logged], dtype=float)[-PAIR_WINDOW:]
-            values = values[np.isfinite(values)]
-            tails[name] = float(values.mean()) if values.size else None
-        row: dict[str, Any] = dict(tails)
-        first, again, graph = tails["eager"], tails["eager_again"], tails["graphs"]
-        if first is None or again is None or graph is None:
-            row["within_spread"] = None
-        else:
-            spread = abs(first - again)
-            row["spread"] = spread
-            row["within_spread"] = min(first, again) - spread <= graph <= max(first, again) + spread
+        tails = {name: _tail_mean(run.get(key, [])) for name, run in runs.items()}
+        row: dict[str, Any] = {"tails": tails}
+        row |= dict.fromkeys(("mean", "sd", "half_width", "low", "high", "within"))
+        eager_tails = [tails[name] for name in eager]
+        if len(eager) >= 2 and None not in eager_tails:
+            mean, sd = float(np.mean(eager_tails)), float(np.std(eager_tails, ddof=1))
+            quantile = float(t.ppf((1.0 + PAIR_LEVEL) / 2.0, len(eager) - 1))
+            half_width = quantile * sd * math.sqrt(1.0 + 1.0 / len(eager))
+            row |= {"mean": mean, "sd": sd, "half_width": half_width}
+            row |= {"low": mean - half_width, "high": mean + half_width}
+            if tails.get("graphs") is not None:
+                row["within"] = abs(tails["graphs"] - mean) <= half_width
         metrics[key] = row
-    verdicts = [row["within_spread"] for row in metrics.values()]
+    verdicts = [row["within"] for row in metrics.values()]
     passed = None if None in verdicts else all(verdicts)
-    return {"window": PAIR_WINDOW, "metrics": metrics, "passed": passed}
+    return {
+        "level": PAIR_LEVEL,
+        "window": PAIR_WINDOW,
+        "eager_runs": len(eager),
+        "metrics": metrics,
+        "passed": passed,
+    }
 
 
 def guarded(measure: Callable[[], dict[str, Any]]) -> dict[str, Any]:

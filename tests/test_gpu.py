@@ -132,18 +132,25 @@ def test_graph_capture_replays_a_toy_step_as_it_runs_eagerly() -> None:
     assert outputs[0].shape == (32,) and graphs.captured() and outputs[0] is not captured[0]
 
 
-def test_the_pair_trains_with_graphs_beside_two_eager_runs() -> None:
-    """``bench --mode pair`` on a card: a graph run beside the two eager ones, its speed-up and a verdict
-    over every compared figure (the learning's check at scale is the bench's 100-iteration run)."""
+def test_the_pair_trains_with_graphs_beside_three_eager_runs() -> None:
+    """``bench --mode pair`` on a card: a graph run beside the default three eager ones, its speed-up and a
+    prediction interval over every compared figure that the graph run is judged by (the learning's check at
+    scale is the bench's 100-iteration run; a correct graph run fails a key 5 % of the time, so ``passed``
+    is not asserted here)."""
     from legged_thermal.bench import main
     from legged_thermal.bench_graphs import PAIR_KEYS
 
     with contextlib.redirect_stdout(io.StringIO()):
         result = main(["--mode", "pair", "--device", "cuda", "--num-envs", "256", "--iterations", "3"])
-    assert set(result["per_iteration"]) == {"eager", "eager_again", "graphs"}
+    assert set(result["per_iteration"]) == {"eager_1", "eager_2", "eager_3", "graphs"}
     assert all(len(run[PAIR_KEYS[1]]) == 5 for run in result["per_iteration"].values())  # 2 warm-up + 3
     assert result["graph_speedup"] is not None and result["graph_speedup"] > 0.0
-    assert set(result["verdict"]["metrics"]) == set(PAIR_KEYS)
+    verdict = result["verdict"]
+    assert set(verdict["metrics"]) == set(PAIR_KEYS) and verdict["eager_runs"] == 3
+    error = verdict["metrics"][PAIR_KEYS[1]]  # logged every iteration, so every run has a tail
+    assert error["sd"] > 0.0  # the card's atomics: eager runs from one seed differ
+    assert error["low"] < error["mean"] < error["high"]
+    assert error["within"] == (error["low"] <= error["tails"]["graphs"] <= error["high"])
 
 
 def test_the_training_ground_holds_8192_robots_without_runaways() -> None:
