@@ -158,6 +158,16 @@ def test_step_shapes_history_and_no_nan(env) -> None:
     assert float(extras["log"]["sim/contact_overflow"]) == 0.0  # the capacities fit the task's terrain
 
 
+def test_the_yaw_rate_bias_is_the_signed_mean_yaw_error(env) -> None:
+    env.commands[:, 2] = torch.linspace(-0.6, 0.2, NUM_ENVS)  # mean -0.2 rad/s
+    _, _, dones, extras = env.step(torch.zeros(NUM_ENVS, 12))
+    assert not dones.any()
+    yaw_rate = env.sim.base_ang_vel_b[:, 2]
+    bias = float(extras["log"]["tracking/yaw_rate_bias"])
+    assert bias == pytest.approx(float(yaw_rate.mean()) + 0.2, abs=1e-5)
+    assert bias > 0.1  # robots that barely turn, commanded to the right on average: biased to the left
+
+
 def test_the_training_tasks_walk_on_the_heightfield() -> None:
     for task in ("a1_thermal", "a1_baseline", "a1_thermal_adaptive"):
         sim = task_config(task).sim

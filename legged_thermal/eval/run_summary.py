@@ -35,6 +35,7 @@ HOT_C = 100.0
 FINAL_KEYS = (
     "tracking/lin_vel_xy_error",
     "tracking/ang_vel_z_error",
+    "tracking/yaw_rate_bias",
     "thermal/max_temperature_C",
     "Loss/hio_vel_error_mps",
 )
