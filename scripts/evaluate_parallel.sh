@@ -11,6 +11,11 @@
 #   sim2sim     30 minutes on MuJoCo Menagerie's A1                        -> LABEL-sim2sim.json
 #   mismatch    the five thermal conditions of the mismatch evaluation     -> LABEL-mismatch-K.json
 #               (nominal, Joule x 0.7, 1.3, 1.5, ambient 35 C), one job each
+#   governor    the same five with the thermal governor                    -> LABEL-governor-K.json
+#   standing    30 minutes standing with 3 kg (--vx 0)                     -> LABEL-vx0-endurance.json
+#   commands    the command table (forward, backward, sideways, turning)   -> LABEL-commands.json
+#   all         every evaluation above
+# python -m legged_thermal.eval.scorecard DIR LABEL then judges LABEL's files against the criteria.
 # Every job is plain MuJoCo on one thread (OMP_NUM_THREADS=1), N at a time (default: the cores less 4,
 # which training runs beside it keep), each cut off after S seconds (default: no limit). Each job's JSON
 # line goes to DIR/NAME.json and its console to DIR/NAME.log (default DIR logs/eval_parallel); a job that
@@ -18,7 +23,7 @@
 # for bad arguments.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-usage="usage: bash scripts/evaluate_parallel.sh [--out DIR] [--jobs N] [--limit S] LABEL=POLICY... [-- flat|rough|robustness|sim2sim|mismatch ...]"
+usage="usage: bash scripts/evaluate_parallel.sh [--out DIR] [--jobs N] [--limit S] LABEL=POLICY... [-- flat|rough|robustness|sim2sim|mismatch|governor|standing|commands|all ...]"
 bad() { echo "evaluate_parallel.sh: $1" >&2; echo "$usage" >&2; exit 2; }
 
 out=logs/eval_parallel jobs=$(( $(nproc) > 5 ? $(nproc) - 4 : 1 )) limit=0
@@ -39,6 +44,7 @@ while [ $# -gt 0 ] && [ "$1" != -- ]; do specs+=("$1"); shift; done
 [ $# -gt 0 ] && shift  # the "--"
 evaluations=("$@")
 [ ${#evaluations[@]} -gt 0 ] || evaluations=(flat rough robustness)
+[ "${evaluations[*]}" != all ] || evaluations=(flat rough robustness sim2sim mismatch governor standing commands)
 [ ${#specs[@]} -gt 0 ] || bad "expected at least one LABEL=POLICY"
 
 groups=("nominal rough joints_1 joints_2 joints_3" "strength_0.8 latency_20ms latency_40ms payload_0kg payload_5kg"
@@ -68,7 +74,14 @@ for spec in "${specs[@]}"; do
         for k in "${!mismatch[@]}"; do
           job "$label-mismatch-$k" thermal_mismatch --policy "$policy" --device cpu --condition "${mismatch[$k]}" --json
         done ;;
-      *) bad "unknown evaluation '$evaluation': expected flat, rough, robustness, sim2sim or mismatch" ;;
+      governor)
+        for k in "${!mismatch[@]}"; do
+          job "$label-governor-$k" thermal_mismatch --policy "$policy" --device cpu --condition "${mismatch[$k]}" \
+            --governor --json
+        done ;;
+      standing) job "$label-vx0-endurance" endurance --policy "$policy" --device cpu --vx 0 --json --quiet ;;
+      commands) job "$label-commands" commands --policy "$policy" --device cpu --json --quiet ;;
+      *) bad "unknown evaluation '$evaluation': expected flat, rough, robustness, sim2sim, mismatch, governor, standing or commands" ;;
     esac
   done
 done

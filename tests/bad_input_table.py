@@ -193,6 +193,11 @@ CASES = [
         ("{tmp}/empty_run --wall-s 0", "zero wall time", "0.0"),
     ),
     *_cases(
+        "legged_thermal.eval.scorecard",
+        ("{tmp}/missing s1", "missing folder", "missing"),
+        ("{tmp}/empty_run s1", "folder without the label's results", "s1-*.json"),
+    ),
+    *_cases(
         "legged_thermal.thermal",
         ("--params {tmp}/missing.toml", "missing parameter file", "missing.toml"),
         ("--params {tmp}/bad.toml", "parameter file not TOML", "bad.toml"),

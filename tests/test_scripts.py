@@ -3,6 +3,7 @@ run from its tarball (CPU, plain MuJoCo, tiny runs)."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import tarfile
@@ -147,3 +148,47 @@ def test_train_seeds_resumes_a_run_from_its_tarball(tmp_path: Path) -> None:
     assert "resuming from" in log and "model_0.pt" in log and "it     1/2" in log
     with tarfile.open(out / "a1_baseline-r.tar.gz") as tar:
         assert [n for n in tar.getnames() if "model_" in n] == ["r/model_1.pt"]
+
+
+def test_evaluate_parallel_all_writes_every_file_the_scorecard_reads(tmp_path: Path) -> None:
+    """``-- all`` runs every evaluation, each job's last line into its file; a stand-in python on the PATH
+    prints its arguments as that line."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "python").write_text('#!/usr/bin/env bash\necho "console"\necho "{\\"argv\\": \\"$*\\"}"\n')
+    (bin_dir / "python").chmod(0o755)
+    out = tmp_path / "out"
+    result = subprocess.run(
+        [
+            "bash",
+            "scripts/evaluate_parallel.sh",
+            "--out",
+            str(out),
+            "--jobs",
+            "4",
+            "a=a1_thermal",
+            "--",
+            "all",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}"},
+    )
+    assert result.returncode == 0, result.stderr
+    tables = {"robustness": 3, "mismatch": 5, "governor": 5}
+    expected = {"a-endurance", "a-endurance-rough", "a-sim2sim", "a-vx0-endurance", "a-commands"} | {
+        f"a-{name}-{k}" for name, n in tables.items() for k in range(n)
+    }
+    assert {path.stem for path in out.glob("*.json")} == expected
+    argv = {name: json.loads((out / f"{name}.json").read_text())["argv"] for name in expected}
+    assert argv["a-governor-3"].endswith(
+        "thermal_mismatch --policy a1_thermal --device cpu --condition joule_scale=1.5 --governor --json"
+    )
+    assert "--governor" not in argv["a-mismatch-3"]
+    assert (
+        argv["a-vx0-endurance"]
+        == "-m legged_thermal.eval.endurance --policy a1_thermal --device cpu --vx 0 --json --quiet"
+    )
+    assert argv["a-commands"].startswith("-m legged_thermal.eval.commands --policy a1_thermal")

@@ -1,0 +1,186 @@
+"""A thermal-aware export against the criteria the project judges its policies by, read from the result
+files that ``scripts/evaluate_parallel.sh`` writes for one label:
+
+    bash scripts/evaluate_parallel.sh --out logs/eval s1=logs/a1_thermal/s1/exported/policy.pt -- \\
+        flat rough robustness sim2sim mismatch governor standing commands
+    python -m legged_thermal.eval.scorecard logs/eval s1 [--json]
+
+Every scenario is the project's: 16 robots, 3 kg, 1 m/s, motors from 35 C at 25 C ambient. The criteria
+(docs/RESULTS.md, "Open", has the reasons): 30 minutes on the flat, on the rough ground and on
+Menagerie's A1 without a trip or a fall, a forward tracking error of at most 0.10 m/s and a mean yaw rate
+of at most 0.05 rad/s at the straight command (a circle of 20 m radius); the robustness table without a
+fall and with errors of at most 0.15 m/s; no fall in the thermal mismatch table, and no trip in it with
+the governor; standing 30 minutes without a trip or a fall; sideways 0.3 m/s, turning in place 0.6 rad/s
+and backward 0.5 m/s tracked within a third of the command, and no fall on any command in the paper's
+ranges. A criterion whose files are missing is ``null``, neither met nor failed.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from legged_thermal.cli import ArgumentParser, run_main
+from legged_thermal.errors import InputError
+
+MAX_ERROR_MPS = 0.10
+"""Forward tracking error of the 30-minute runs [m/s]."""
+MAX_YAW_RATE = 0.05
+"""Mean yaw rate at the straight command, in magnitude [rad/s]."""
+MAX_TABLE_ERROR_MPS = 0.15
+"""Forward tracking error of every robustness condition [m/s]."""
+TRACKED_FRACTION = 1.0 / 3.0
+"""A command is tracked when its error is at most this fraction of it."""
+TRACKED_COMMANDS = {
+    "left_0.3": "vy_error_mean",
+    "turn_left_0.6": "yaw_rate_error_mean",
+    "backward_0.5": "vx_error_mean",
+}
+"""The command table's rows that must be tracked, with the error of each."""
+
+Result = dict[str, Any]
+Rows = list[dict[str, Any]]
+
+
+def _load(path: Path) -> Result:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise InputError(
+            f"{path}: expected an evaluation's JSON, got {type(error).__name__}: {error}"
+        ) from None
+
+
+def _rows(folder: Path, label: str, name: str) -> Rows | None:
+    """The rows of ``LABEL-NAME.json`` and of every ``LABEL-NAME-K.json`` (a table split into jobs), or None
+    when there is none."""
+    whole = folder / f"{label}-{name}.json"
+    files = ([whole] if whole.exists() else []) + sorted(folder.glob(f"{label}-{name}-[0-9]*.json"))
+    if not files:
+        return None
+    return [row for path in files for row in _load(path)["rows"]]
+
+
+def _walk(result: Result | None) -> tuple[bool | None, str]:
+    if result is None:
+        return None, "not run"
+    yaw = result["yaw_rate_mean"]
+    met = (
+        result["tripped"] == 0
+        and result["falls"] == 0
+        and result["vx_error_mean"] <= MAX_ERROR_MPS
+        and abs(yaw) <= MAX_YAW_RATE
+    )
+    trips = f"{result['tripped']} trip" + (
+        f" (median {result['minutes_to_protection']} min)" if result["tripped"] else ""
+    )
+    hottest = max(result["max_temperature_C"].values())
+    error = result["vx_error_mean"]
+    return met, f"{trips}, {result['falls']} fall, hottest {hottest} C, error {error}, yaw rate {yaw}"
+
+
+def _robustness(rows: Rows | None) -> tuple[bool | None, str]:
+    if rows is None:
+        return None, "not run"
+    falls = sum(row["falls"] for row in rows)
+    errors = [row["vx_error_mean"] for row in rows]
+    over = [row["condition"] for row in rows if row["vx_error_mean"] > MAX_TABLE_ERROR_MPS]
+    met = falls == 0 and not over
+    measured = f"{len(rows)} conditions, {falls} fall, error {min(errors)}-{max(errors)}"
+    return met, measured + (f", over {MAX_TABLE_ERROR_MPS} in {', '.join(over)}" if over else "")
+
+
+def _mismatch(rows: Rows | None, key: str) -> tuple[bool | None, str]:
+    if rows is None:
+        return None, "not run"
+    per_row = ", ".join(
+        f"{row['condition']} {row['tripped']} trip {row['falls']} fall {row['vx_mean']} m/s" for row in rows
+    )
+    return all(row[key] == 0 for row in rows), per_row
+
+
+def _standing(result: Result | None) -> tuple[bool | None, str]:
+    if result is None:
+        return None, "not run"
+    met = result["tripped"] == 0 and result["falls"] == 0
+    hottest = max(result["max_temperature_C"].values())
+    return met, f"{result['tripped']} trip, {result['falls']} fall, hottest {hottest} C"
+
+
+def _commands(result: Result | None) -> tuple[bool | None, str]:
+    if result is None:
+        return None, "not run"
+    rows = {row["command"]: row for row in result["rows"]}
+    missing = sorted(set(TRACKED_COMMANDS) - set(rows))
+    if missing:
+        raise InputError(f"the command table has no rows {missing}: expected the full table of eval.commands")
+    tracked = []
+    for name, key in TRACKED_COMMANDS.items():
+        size = max(abs(v) for v in rows[name]["velocity"])
+        limit = round(TRACKED_FRACTION * size, 4)  # to the files' 4 decimals: 0.2 is within a third of 0.6
+        ok = rows[name]["falls"] == 0 and rows[name][key] <= limit
+        tracked.append((name, rows[name][key], ok))
+    falling = [row["command"] for row in result["rows"] if row["in_paper_range"] and row["falls"]]
+    met = all(ok for *_, ok in tracked) and not falling
+    measured = ", ".join(f"{name} error {error}" for name, error, _ in tracked)
+    return met, measured + f"; falls on {', '.join(falling) if falling else 'no command'}"
+
+
+def scorecard(folder: str | Path, label: str) -> list[dict[str, Any]]:
+    """One row per criterion: ``criterion``, ``met`` (True, False, or None without its files) and
+    ``measured`` (the figures it was judged on), from ``folder``'s ``LABEL-*.json``."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(
+            f"no folder {str(folder)!r}: expected the --out folder of scripts/evaluate_parallel.sh"
+        )
+
+    def one(name: str) -> Result | None:
+        path = folder / f"{label}-{name}.json"
+        return _load(path) if path.exists() else None
+
+    criteria: list[tuple[str, Callable[[], tuple[bool | None, str]]]] = [
+        ("30 min, flat", lambda: _walk(one("endurance"))),
+        ("30 min, rough ground", lambda: _walk(one("endurance-rough"))),
+        ("robustness table", lambda: _robustness(_rows(folder, label, "robustness"))),
+        ("30 min, Menagerie's A1", lambda: _walk(one("sim2sim"))),
+        ("thermal mismatch: no fall", lambda: _mismatch(_rows(folder, label, "mismatch"), "falls")),
+        (
+            "thermal mismatch with the governor: no trip",
+            lambda: _mismatch(_rows(folder, label, "governor"), "tripped"),
+        ),
+        ("standing 30 min", lambda: _standing(one("vx0-endurance"))),
+        ("command table", lambda: _commands(one("commands"))),
+    ]
+    rows = []
+    for criterion, judge in criteria:
+        met, measured = judge()
+        rows.append({"criterion": criterion, "met": met, "measured": measured})
+    if all(row["met"] is None for row in rows):
+        raise InputError(
+            f"no result files '{label}-*.json' in {str(folder)!r}: expected evaluate_parallel.sh's"
+        )
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """Command line: ``python -m legged_thermal.eval.scorecard FOLDER LABEL [--json]``."""
+    parser = ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("folder", help="the --out folder of scripts/evaluate_parallel.sh")
+    parser.add_argument("label", help="the LABEL of its LABEL=POLICY")
+    parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")
+    args = parser.parse_args(argv)
+    rows = scorecard(args.folder, args.label)
+    if args.json:
+        print(json.dumps({"label": args.label, "rows": rows}))
+    else:
+        marks = {True: "met", False: "NOT MET", None: "not run"}
+        for row in rows:
+            print(f"{marks[row['met']]:8} {row['criterion']}: {row['measured']}")
+    return rows
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_main(main))
