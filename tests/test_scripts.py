@@ -20,6 +20,24 @@ def script(name: str, *args: str) -> subprocess.CompletedProcess:
     )
 
 
+def script_with_stand_in(
+    tmp_path: Path, tool: str, body: str, name: str, *args: str
+) -> subprocess.CompletedProcess:
+    """``scripts/NAME ARGS`` with a stand-in ``tool`` (a bash script of ``body``) first on the PATH."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / tool).write_text(f"#!/usr/bin/env bash\n{body}")
+    (bin_dir / tool).chmod(0o755)
+    return subprocess.run(
+        ["bash", f"scripts/{name}", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}"},
+    )
+
+
 @pytest.mark.parametrize(
     ("name", "args", "message"),
     [
@@ -77,29 +95,13 @@ def test_packing_a_run_that_writes_meanwhile_succeeds(tmp_path: Path, status: in
     any other failure of tar fails the pack. A stand-in tar on the PATH runs the real one, then reports."""
     fake_run(tmp_path / "runs", "a1_thermal", "s1", (0, 50))
     real = subprocess.run(["bash", "-c", "command -v tar"], capture_output=True, text=True).stdout.strip()
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    (bin_dir / "tar").write_text(
-        f'#!/usr/bin/env bash\n"{real}" "$@" || exit\n'
+    body = (
+        f'"{real}" "$@" || exit\n'
         f'[ "$1" = -cf ] && {{ echo "tar: file changed as we read it" >&2; exit {status}; }}; exit 0\n'
     )
-    (bin_dir / "tar").chmod(0o755)
-    packed = subprocess.run(
-        [
-            "bash",
-            "scripts/pack_runs.sh",
-            "--runs",
-            str(tmp_path / "runs"),
-            "--out",
-            str(tmp_path / "out"),
-            "a1_thermal",
-            "s1",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        env={**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}"},
+    runs, out = str(tmp_path / "runs"), str(tmp_path / "out")
+    packed = script_with_stand_in(
+        tmp_path, "tar", body, "pack_runs.sh", "--runs", runs, "--out", out, "a1_thermal", "s1"
     )
     assert (packed.returncode == 0) is packs, packed.stderr
     tarball = tmp_path / "out" / "a1_thermal-s1.tar.gz"
@@ -153,29 +155,10 @@ def test_train_seeds_resumes_a_run_from_its_tarball(tmp_path: Path) -> None:
 def test_evaluate_parallel_all_writes_every_file_the_scorecard_reads(tmp_path: Path) -> None:
     """``-- all`` runs every evaluation, each job's last line into its file; a stand-in python on the PATH
     prints its arguments as that line."""
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    (bin_dir / "python").write_text('#!/usr/bin/env bash\necho "console"\necho "{\\"argv\\": \\"$*\\"}"\n')
-    (bin_dir / "python").chmod(0o755)
     out = tmp_path / "out"
-    result = subprocess.run(
-        [
-            "bash",
-            "scripts/evaluate_parallel.sh",
-            "--out",
-            str(out),
-            "--jobs",
-            "4",
-            "a=a1_thermal",
-            "--",
-            "all",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        env={**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}"},
-    )
+    body = 'echo "console"\necho "{\\"argv\\": \\"$*\\"}"\n'
+    args = ("--out", str(out), "--jobs", "4", "a=a1_thermal", "--", "all")
+    result = script_with_stand_in(tmp_path, "python", body, "evaluate_parallel.sh", *args)
     assert result.returncode == 0, result.stderr
     tables = {"robustness": 3, "mismatch": 5, "governor": 5}
     expected = {"a-endurance", "a-endurance-rough", "a-sim2sim", "a-vx0-endurance", "a-commands"} | {
