@@ -91,6 +91,15 @@ def test_barrier_temperatures_live_in_env_thermal_barrier() -> None:
         task_config("a1_thermal", "env.thermal.barrier.t_clip_max=58.0")
 
 
+def test_a_barrier_margin_leaves_the_protection_temperature() -> None:
+    from legged_thermal.envs.a1_thermal import A1ThermalEnv
+
+    plain = A1ThermalEnv(task_config("a1_thermal"), device="cpu")
+    env = A1ThermalEnv(task_config("a1_thermal", "env.thermal.barrier.margin=2.0"), device="cpu")
+    assert env.thermal.cbf.margin == 2.0 and env.policy_spec()["t_max_C"] == 60.0
+    assert env.gamma_T == plain.gamma_T  # eq. 8 of the unshifted band
+
+
 def test_gamma_T_follows_the_task_barrier() -> None:
     from legged_thermal.envs.a1_thermal import A1ThermalEnv
     from legged_thermal.thermal.heat import constant_heat

@@ -417,12 +417,30 @@ def test_cbf_barrier_clips_and_converts_units() -> None:
     assert torch.allclose(values, expected)
 
 
+def test_a_margin_is_the_barrier_of_motors_that_much_hotter() -> None:
+    """With a margin m the barrier at T is the plain one at T + m: its limit and band lie m lower."""
+    temperature = torch.tensor([40.0, 54.0, 57.0, 59.0, 80.0])
+    dTdt = torch.tensor([0.01, 0.0, 0.01, 0.0, -0.01])  # [K/s]
+    values = cbf_barrier(temperature, dTdt, 0.35, CBFConfig(margin=2.0))
+    # clip(T + 2) = 55, 56, 59, 61, 65; -60 dT/dt = -0.6, 0, -0.6, 0, 0.6
+    expected = torch.tensor([-0.6 + 0.35 * 5.0, 0.35 * 4.0, -0.6 + 0.35 * 1.0, -0.35 * 1.0, 0.6 - 0.35 * 5.0])
+    assert torch.allclose(values, expected)
+    shifted = CBFConfig(t_max=58.0, t_clip_min=53.0, t_clip_max=63.0)
+    assert torch.allclose(values, cbf_barrier(temperature, dTdt, 0.35, shifted))
+    assert values[3] < 0 <= float(cbf_barrier(temperature, dTdt, 0.35, CBFConfig())[3])  # 59 C at rest
+
+
 def test_cbf_config_checks_the_order_of_its_temperatures() -> None:
     expected = r"t_clip_min <= t_max < t_clip_max \[C\], got t_clip_min=55.0, t_max=60.0, t_clip_max=60.0$"
     with pytest.raises(ValueError, match=expected):
         CBFConfig(t_clip_max=60.0)  # T_max at the upper clip: eq. 8 would divide by zero
     with pytest.raises(ValueError, match=r"got t_clip_min=61.0, t_max=60.0, t_clip_max=65.0$"):
         CBFConfig(t_clip_min=61.0)
+    with pytest.raises(ValueError, match=r"got margin=5.0, t_max=60.0, t_clip_min=55.0$"):
+        CBFConfig(margin=5.0)  # the limit would be the lower clip: no heating allowed at any temperature
+    with pytest.raises(ValueError, match=r"got margin=-1.0"):
+        CBFConfig(margin=-1.0)
+    assert CBFConfig(t_clip_min=60.0).margin == 0.0  # no margin needs no room
 
 
 def test_overheat_defaults_to_the_barrier_t_max(a1: ThermalParams) -> None:

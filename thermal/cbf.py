@@ -36,12 +36,21 @@ class CBFConfig:
     include_constant_heat: bool = True
     """Whether the eq. 8 reference input keeps the constant heat (driver power, PC power): "zero input"
     then means zero torque and zero joint speed, as on the robot. False drops all heat (u = 0)."""
+    margin: float = 0.0
+    """[K] The barrier keeps the motors this far under T_max: it judges every motor as ``margin`` hotter
+    than it is, so its limit and its clip band lie ``margin`` lower, while T_max stays the protection
+    temperature (docs/THERMAL.md#a-margin-under-the-protection). gamma_T is the unshifted band's."""
 
     def __post_init__(self) -> None:
         if not self.t_clip_min <= self.t_max < self.t_clip_max:
             raise ValueError(
                 f"CBFConfig needs t_clip_min <= t_max < t_clip_max [C], got t_clip_min={self.t_clip_min}, "
                 f"t_max={self.t_max}, t_clip_max={self.t_clip_max}"
+            )
+        if self.margin < 0.0 or (self.margin > 0.0 and self.margin >= self.t_max - self.t_clip_min):
+            raise ValueError(
+                f"CBFConfig needs 0 <= margin < t_max - t_clip_min [K] (the barrier's limit inside its clip "
+                f"band), got margin={self.margin}, t_max={self.t_max}, t_clip_min={self.t_clip_min}"
             )
 
 
@@ -51,7 +60,8 @@ def cbf_barrier(
     gamma_T_per_min: float,
     config: CBFConfig,
 ) -> torch.Tensor:
-    """Per-motor barrier value ``-dT/dt + gamma_T (T_max - clip(T))`` (paper eq. 7 with the clip).
+    """Per-motor barrier value ``-dT/dt + gamma_T (T_max - clip(T + margin))`` (paper eq. 7 with the clip;
+    the paper's margin is 0).
 
     The constraint holds where the value is >= 0; the reward term penalises ``min(value, 0)``.
 
@@ -64,7 +74,7 @@ def cbf_barrier(
     Returns:
         Barrier values (..., M) [K/min].
     """
-    clipped = temperature.clamp(config.t_clip_min, config.t_clip_max)
+    clipped = (temperature + config.margin).clamp(config.t_clip_min, config.t_clip_max)
     return gamma_T_per_min * (config.t_max - clipped) - SECONDS_PER_MINUTE * dTdt_K_per_s
 
 
