@@ -367,10 +367,11 @@ class A1ThermalEnv(VecEnv):
         log["thermal/frac_motors_above_tmax"] = (temperature > self.t_max).float().mean()
         lin_err = torch.linalg.vector_norm(data.command[:, :2] - data.base_lin_vel_b[:, :2], dim=1)
         log["tracking/lin_vel_xy_error"] = lin_err.mean()
-        log["tracking/ang_vel_z_error"] = torch.abs(data.command[:, 2] - data.base_ang_vel_b[:, 2]).mean()
+        yaw_error = data.base_ang_vel_b[:, 2] - data.command[:, 2]
+        log["tracking/ang_vel_z_error"] = yaw_error.abs().mean()
         # Signed: the yaw commands are left-right symmetric, so a policy that curves at a straight command
         # shows here while it trains (docs/RESULTS.md, "Open": a lopsided seed).
-        log["tracking/yaw_rate_bias"] = (data.base_ang_vel_b[:, 2] - data.command[:, 2]).mean()
+        log["tracking/yaw_rate_bias"] = yaw_error.mean()
         # The fastest trunk of the step (a robot over the simulator's runaway bound has been put back), and
         # how many robots are faster than walking.
         speed = torch.linalg.vector_norm(data.base_lin_vel_b, dim=1)

@@ -28,6 +28,7 @@ from legged_thermal.cli import (
     ArgumentParser,
     device_name,
     finite_float,
+    int_at_least,
     non_negative_int,
     positive_int,
     run_main,
@@ -395,17 +396,6 @@ def bench_pair(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def _eager_runs(text: str) -> int:
-    """An argparse type: an integer >= 2 (one eager run has no spread to judge the graph run by)."""
-    try:
-        runs = int(text)
-    except ValueError:
-        runs = 0
-    if runs < 2:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
-    return runs
-
-
 MODES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     "physics": bench_physics,
     "env": bench_env,
@@ -435,7 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--warmup-iterations", type=non_negative_int, default=2, help="train mode: untimed iterations"
     )
     parser.add_argument(
-        "--eager-runs", type=_eager_runs, default=3, help="pair mode: eager runs beside the graph run (>= 2)"
+        "--eager-runs",
+        type=int_at_least(2),  # one eager run has no spread to judge the graph run by
+        default=3,
+        help="pair mode: eager runs beside the graph run (>= 2)",
     )
     parser.add_argument("--profile", action="store_true", help="env mode: time the parts of a step")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")

@@ -57,6 +57,15 @@ def _number(text: str, kind: type, check: Callable[[float], bool], expected: str
     return value
 
 
+def int_at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``."""
+
+    def parse(text: str) -> int:
+        return _number(text, int, lambda v: v >= minimum, f"an integer >= {minimum}")
+
+    return parse
+
+
 def positive_int(text: str) -> int:
     """An argparse type: an integer >= 1 (env counts, iterations, steps)."""
     return _number(text, int, lambda v: v >= 1, "an integer >= 1")

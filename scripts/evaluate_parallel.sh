@@ -44,7 +44,8 @@ while [ $# -gt 0 ] && [ "$1" != -- ]; do specs+=("$1"); shift; done
 [ $# -gt 0 ] && shift  # the "--"
 evaluations=("$@")
 [ ${#evaluations[@]} -gt 0 ] || evaluations=(flat rough robustness)
-[ "${evaluations[*]}" != all ] || evaluations=(flat rough robustness sim2sim mismatch governor standing commands)
+known=(flat rough robustness sim2sim mismatch governor standing commands)
+[ "${evaluations[*]}" != all ] || evaluations=("${known[@]}")
 [ ${#specs[@]} -gt 0 ] || bad "expected at least one LABEL=POLICY"
 
 groups=("nominal rough joints_1 joints_2 joints_3" "strength_0.8 latency_20ms latency_40ms payload_0kg payload_5kg"
@@ -70,18 +71,16 @@ for spec in "${specs[@]}"; do
           job "$label-robustness-$k" robustness --policy "$policy" --device cpu "${args[@]}" --json --quiet
         done ;;
       sim2sim) job "$label-sim2sim" sim2sim --policy "$policy" --json --quiet ;;
-      mismatch)
+      mismatch|governor)
+        governor=$([ "$evaluation" = governor ] && echo --governor || true)
         for k in "${!mismatch[@]}"; do
-          job "$label-mismatch-$k" thermal_mismatch --policy "$policy" --device cpu --condition "${mismatch[$k]}" --json
-        done ;;
-      governor)
-        for k in "${!mismatch[@]}"; do
-          job "$label-governor-$k" thermal_mismatch --policy "$policy" --device cpu --condition "${mismatch[$k]}" \
-            --governor --json
+          # shellcheck disable=SC2086  # an empty $governor is no argument
+          job "$label-$evaluation-$k" thermal_mismatch --policy "$policy" --device cpu --condition "${mismatch[$k]}" \
+            $governor --json
         done ;;
       standing) job "$label-vx0-endurance" endurance --policy "$policy" --device cpu --vx 0 --json --quiet ;;
       commands) job "$label-commands" commands --policy "$policy" --device cpu --json --quiet ;;
-      *) bad "unknown evaluation '$evaluation': expected flat, rough, robustness, sim2sim, mismatch, governor, standing or commands" ;;
+      *) bad "unknown evaluation '$evaluation': expected one of ${known[*]} or all" ;;
     esac
   done
 done

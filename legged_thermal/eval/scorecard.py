@@ -63,27 +63,29 @@ def _rows(folder: Path, label: str, name: str) -> Rows | None:
     return [row for path in files for row in _load(path)["rows"]]
 
 
-def _walk(result: Result | None) -> tuple[bool | None, str]:
-    if result is None:
-        return None, "not run"
-    yaw = result["yaw_rate_mean"]
-    met = (
-        result["tripped"] == 0
-        and result["falls"] == 0
-        and result["vx_error_mean"] <= MAX_ERROR_MPS
-        and abs(yaw) <= MAX_YAW_RATE
-    )
+def _trips_falls_hottest(result: Result) -> str:
     trips = f"{result['tripped']} trip" + (
         f" (median {result['minutes_to_protection']} min)" if result["tripped"] else ""
     )
-    hottest = max(result["max_temperature_C"].values())
-    error = result["vx_error_mean"]
-    return met, f"{trips}, {result['falls']} fall, hottest {hottest} C, error {error}, yaw rate {yaw}"
+    return f"{trips}, {result['falls']} fall, hottest {max(result['max_temperature_C'].values())} C"
 
 
-def _robustness(rows: Rows | None) -> tuple[bool | None, str]:
-    if rows is None:
-        return None, "not run"
+def _walk(result: Result) -> tuple[bool, str]:
+    yaw, error = result["yaw_rate_mean"], result["vx_error_mean"]
+    met = (
+        result["tripped"] == 0
+        and result["falls"] == 0
+        and error <= MAX_ERROR_MPS
+        and abs(yaw) <= MAX_YAW_RATE
+    )
+    return met, f"{_trips_falls_hottest(result)}, error {error}, yaw rate {yaw}"
+
+
+def _standing(result: Result) -> tuple[bool, str]:
+    return result["tripped"] == 0 and result["falls"] == 0, _trips_falls_hottest(result)
+
+
+def _robustness(rows: Rows) -> tuple[bool, str]:
     falls = sum(row["falls"] for row in rows)
     errors = [row["vx_error_mean"] for row in rows]
     over = [row["condition"] for row in rows if row["vx_error_mean"] > MAX_TABLE_ERROR_MPS]
@@ -92,26 +94,14 @@ def _robustness(rows: Rows | None) -> tuple[bool | None, str]:
     return met, measured + (f", over {MAX_TABLE_ERROR_MPS} in {', '.join(over)}" if over else "")
 
 
-def _mismatch(rows: Rows | None, key: str) -> tuple[bool | None, str]:
-    if rows is None:
-        return None, "not run"
+def _mismatch(rows: Rows, key: str) -> tuple[bool, str]:
     per_row = ", ".join(
         f"{row['condition']} {row['tripped']} trip {row['falls']} fall {row['vx_mean']} m/s" for row in rows
     )
     return all(row[key] == 0 for row in rows), per_row
 
 
-def _standing(result: Result | None) -> tuple[bool | None, str]:
-    if result is None:
-        return None, "not run"
-    met = result["tripped"] == 0 and result["falls"] == 0
-    hottest = max(result["max_temperature_C"].values())
-    return met, f"{result['tripped']} trip, {result['falls']} fall, hottest {hottest} C"
-
-
-def _commands(result: Result | None) -> tuple[bool | None, str]:
-    if result is None:
-        return None, "not run"
+def _commands(result: Result) -> tuple[bool, str]:
     rows = {row["command"]: row for row in result["rows"]}
     missing = sorted(set(TRACKED_COMMANDS) - set(rows))
     if missing:
@@ -128,6 +118,25 @@ def _commands(result: Result | None) -> tuple[bool | None, str]:
     return met, measured + f"; falls on {', '.join(falling) if falling else 'no command'}"
 
 
+CRITERIA: tuple[tuple[str, str, bool, Callable[[Any], tuple[bool, str]]], ...] = (
+    ("30 min, flat", "endurance", False, _walk),
+    ("30 min, rough ground", "endurance-rough", False, _walk),
+    ("robustness table", "robustness", True, _robustness),
+    ("30 min, Menagerie's A1", "sim2sim", False, _walk),
+    ("thermal mismatch: no fall", "mismatch", True, lambda rows: _mismatch(rows, "falls")),
+    (
+        "thermal mismatch with the governor: no trip",
+        "governor",
+        True,
+        lambda rows: _mismatch(rows, "tripped"),
+    ),
+    ("standing 30 min", "vx0-endurance", False, _standing),
+    ("command table", "commands", False, _commands),
+)
+"""Per criterion: its name, the NAME of its ``LABEL-NAME.json``, whether it is a table (rows, possibly split
+into ``LABEL-NAME-K.json``) and its judge, which gives ``(met, measured)``."""
+
+
 def scorecard(folder: str | Path, label: str) -> list[dict[str, Any]]:
     """One row per criterion: ``criterion``, ``met`` (True, False, or None without its files) and
     ``measured`` (the figures it was judged on), from ``folder``'s ``LABEL-*.json``."""
@@ -136,27 +145,11 @@ def scorecard(folder: str | Path, label: str) -> list[dict[str, Any]]:
         raise InputError(
             f"no folder {str(folder)!r}: expected the --out folder of scripts/evaluate_parallel.sh"
         )
-
-    def one(name: str) -> Result | None:
-        path = folder / f"{label}-{name}.json"
-        return _load(path) if path.exists() else None
-
-    criteria: list[tuple[str, Callable[[], tuple[bool | None, str]]]] = [
-        ("30 min, flat", lambda: _walk(one("endurance"))),
-        ("30 min, rough ground", lambda: _walk(one("endurance-rough"))),
-        ("robustness table", lambda: _robustness(_rows(folder, label, "robustness"))),
-        ("30 min, Menagerie's A1", lambda: _walk(one("sim2sim"))),
-        ("thermal mismatch: no fall", lambda: _mismatch(_rows(folder, label, "mismatch"), "falls")),
-        (
-            "thermal mismatch with the governor: no trip",
-            lambda: _mismatch(_rows(folder, label, "governor"), "tripped"),
-        ),
-        ("standing 30 min", lambda: _standing(one("vx0-endurance"))),
-        ("command table", lambda: _commands(one("commands"))),
-    ]
     rows = []
-    for criterion, judge in criteria:
-        met, measured = judge()
+    for criterion, name, table, judge in CRITERIA:
+        path = folder / f"{label}-{name}.json"
+        result = _rows(folder, label, name) if table else (_load(path) if path.exists() else None)
+        met, measured = (None, "not run") if result is None else judge(result)
         rows.append({"criterion": criterion, "met": met, "measured": measured})
     if all(row["met"] is None for row in rows):
         raise InputError(
