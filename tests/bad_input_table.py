@@ -196,6 +196,7 @@ CASES = [
         "legged_thermal.eval.scorecard",
         ("{tmp}/missing s1", "missing folder", "missing"),
         ("{tmp}/empty_run s1", "folder without the label's results", "s1-*.json"),
+        ("{tmp}/scores s1", "result file without its keys", "s1-endurance*.json"),
     ),
     *_cases(
         "legged_thermal.thermal",
@@ -307,6 +308,8 @@ def make_files(tmp: Path) -> None:
     endurance = json.loads((ROOT / "docs/results/a1_baseline-endurance.json").read_text())
     endurance["torque_rms_Nm"] = dict.fromkeys(endurance["torque_rms_Nm"])
     (tmp / "null_torques.json").write_text(json.dumps(endurance))
+    (tmp / "scores").mkdir()
+    (tmp / "scores" / "s1-endurance.json").write_text('{"tripped": 0}')
 
 
 def _negative_capacitance(thermal_toml: str) -> str:

@@ -95,6 +95,11 @@ def test_bad_input_is_one_line_and_exit_status_2(tmp_path: Path, capsys: pytest.
     assert run_main(lambda: main([str(tmp_path), "s1"])) == 2
     error = capsys.readouterr().err.strip()
     assert error.count("\n") == 0 and "s1-endurance.json: expected an evaluation's JSON" in error
+    write(tmp_path, "endurance", {"tripped": 0})  # another tool's JSON
+    with pytest.raises(
+        InputError, match=r"s1-endurance\*\.json in .*: expected the result of .* KeyError: 'yaw_rate_mean'"
+    ):
+        scorecard(tmp_path, "s1")
     write(tmp_path, "endurance", walk())
     write(tmp_path, "commands", {"rows": [command("stand", [0.0, 0.0, 0.0], 0.0)]})
     with pytest.raises(InputError, match=re.escape("no rows ['backward_0.5', 'left_0.3', 'turn_left_0.6']")):

@@ -149,7 +149,13 @@ def scorecard(folder: str | Path, label: str) -> list[dict[str, Any]]:
     for criterion, name, table, judge in CRITERIA:
         path = folder / f"{label}-{name}.json"
         result = _rows(folder, label, name) if table else (_load(path) if path.exists() else None)
-        met, measured = (None, "not run") if result is None else judge(result)
+        try:
+            met, measured = (None, "not run") if result is None else judge(result)
+        except (KeyError, TypeError, ValueError) as error:
+            raise InputError(
+                f"{label}-{name}*.json in {str(folder)!r}: expected the result of evaluate_parallel.sh's "
+                f"{name} job, got {type(error).__name__}: {error}"
+            ) from None
         rows.append({"criterion": criterion, "met": met, "measured": measured})
     if all(row["met"] is None for row in rows):
         raise InputError(
