@@ -22,7 +22,7 @@ GRAPH_SETTINGS = ("env.graph_step=true", "train.ppo.graph_update=true")
 """The task overrides of the graph setting."""
 CHECK_TOLERANCES = {
     "rollout_over_spread": 4.0,
-    "update_weights_max_abs_diff": 1e-4,
+    "update_weights_rel_diff": 1e-2,
     "update_losses_max_abs_diff": 1e-3,
 }
 """Largest values the check allows. The rollout is judged against the GPU's own run-to-run spread, the
@@ -31,7 +31,11 @@ last bits differ and a contact that happens a rounding apart sends that env its 
 :data:`SPREAD_QUANTILE` over the envs of each env's largest difference (over every time-local storage
 field) must stay within this factor of the spread's, :data:`SPREAD_FLOOR` added. A capture that froze a
 random draw, read a stale tensor or skipped a reset moves most envs at once and is far above it. The update
-runs on the same inputs, so its bounds are float32 rounding."""
+runs on the same inputs, so its bounds are float32 rounding: the weights by how far the graph's update
+lands from the eager one relative to how far the eager one moved them (:func:`relative_departure`). Their
+largest single difference (``update_weights_max_abs_diff``, reported) is no bound: Adam divides by each
+weight's gradient scale, so one weight whose gradient rounds near zero moves up to a learning rate apart
+(2.8e-4 on an H100 with the mirror loss at 1.0, the losses 1e-6 apart: docs/BENCHMARKS.md)."""
 SPREAD_QUANTILE = 0.9
 """The quantile over envs that the rollout is judged by: the largest difference is one chaotic env's."""
 SPREAD_FLOOR = 1e-4
@@ -202,6 +206,22 @@ def fields_apart(reference: dict[str, Any], other: dict[str, Any], step: int, to
     return dict(sorted(found.items(), key=lambda item: -item[1])[:top])
 
 
+def relative_departure(before: list[Any], reference: list[Any], other: list[Any]) -> float:
+    """How far ``other``'s weights land from ``reference``'s after the same update from ``before``, relative
+    to how far ``reference`` moved: ||other - reference|| / ||reference - before|| over every tensor (0 when
+    they agree; infinite when they differ after a reference that did not move). A skipped or repeated
+    mini-batch, a stale gradient or a wrong learning rate is of the order 0.1-1; rounding is far under."""
+    import torch
+
+    def norm(a: list[Any], b: list[Any]) -> float:
+        return math.sqrt(sum(float(torch.sum((x - y).double() ** 2)) for x, y in zip(a, b, strict=True)))
+
+    apart, moved = norm(other, reference), norm(reference, before)
+    if moved > 0.0:
+        return apart / moved
+    return 0.0 if apart == 0.0 else math.inf
+
+
 def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> dict[str, Any]:
     """One rollout and one update, eagerly twice and with graphs, from the same state: three envs of
     ``--check-envs`` built alike, runners seeded alike, the same random draws.
@@ -251,17 +271,17 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
     with torch.inference_mode():  # the rollout's tensors are inference tensors
         for name, tensor in captured.items():
             tensor.copy_(reference[name])
+
+    def weights(runner: Any) -> list[Any]:
+        models = (runner.alg.actor, runner.alg.critic)
+        return [p.detach().clone() for model in models for p in model.parameters()]
+
+    before = weights(eager)
     losses = []
     for runner in (eager, graph):
         torch.manual_seed(args.seed + 1)  # the same mini-batch order
         losses.append(runner.alg.update())
-    weights = [
-        float((p - q).detach().abs().max())
-        for model in ("actor", "critic")
-        for p, q in zip(
-            getattr(eager.alg, model).parameters(), getattr(graph.alg, model).parameters(), strict=True
-        )
-    ]
+    after_eager, after_graph = weights(eager), weights(graph)
     result = {
         "envs": args.check_envs,
         "spread_per_step": [float(f"{d:.3g}") for d in spread_q.tolist()],
@@ -270,7 +290,10 @@ def check(args: argparse.Namespace, task_config: Callable[[list[str]], Any]) -> 
         "rollout_over_spread": float(ratio[worst]),
         "worst_step": worst,
         "fields_apart_at_worst_step": worst_fields,
-        "update_weights_max_abs_diff": max(weights),
+        "update_weights_rel_diff": relative_departure(before, after_eager, after_graph),
+        "update_weights_max_abs_diff": max(
+            float((p - q).abs().max()) for p, q in zip(after_eager, after_graph, strict=True)
+        ),
         "update_losses_max_abs_diff": max(abs(losses[0][k] - losses[1][k]) for k in losses[0]),
     }
     failed = sorted(k for k, bound in CHECK_TOLERANCES.items() if not result[k] <= bound)

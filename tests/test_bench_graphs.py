@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from legged_thermal.bench_graphs import fields_apart, per_env_differences
+from legged_thermal.bench_graphs import fields_apart, per_env_differences, relative_departure
 
 
 def test_per_env_takes_each_envs_largest_time_local_difference() -> None:
@@ -46,8 +46,21 @@ def test_fields_apart_names_the_columns_most_envs_differ_in() -> None:
     assert set(fields_apart(reference, other, step=0).values()) == {0.0}
 
 
+def test_the_update_is_judged_by_its_departure_relative_to_how_far_it_moved() -> None:
+    before = [torch.zeros(2), torch.zeros(1, 1)]
+    reference = [torch.tensor([3.0, 0.0]), torch.tensor([[4.0]])]  # moved 5
+    other = [torch.tensor([3.0, 0.3]), torch.tensor([[3.6]])]  # 0.5 from the reference
+    assert relative_departure(before, reference, other) == pytest.approx(0.1)
+    assert relative_departure(before, reference, reference) == 0.0
+    assert relative_departure(before, before, before) == 0.0
+    assert relative_departure(before, before, other) == math.inf
+    with pytest.raises(ValueError):  # a model with another number of tensors
+        relative_departure(before, reference, other[:1])
+
+
 def test_the_check_runs_on_the_cpu_and_finds_no_difference() -> None:
-    """On the CPU the graph code runs eagerly and bit for bit: no spread, no difference, the check passes."""
+    """On the CPU the graph code runs eagerly: the rollouts bit for bit (no spread, no difference), the check
+    passes."""
     import argparse
 
     from legged_thermal.bench_graphs import check
@@ -60,6 +73,8 @@ def test_the_check_runs_on_the_cpu_and_finds_no_difference() -> None:
 
     result = check(argparse.Namespace(check_envs=2, device="cpu", seed=1), task_config)
     assert result["passed"] and result["rollout_over_spread"] == 0.0
+    # The graph update's eager CPU path keeps its learning rate and Adam's step on tensors: rounding apart.
+    assert 0.0 <= result["update_weights_rel_diff"] < 1e-4
     assert all(value == 0.0 for value in result["fields_apart_at_worst_step"].values())
     assert len(result["graph_per_step"]) == len(result["spread_per_step"]) > 0
 
