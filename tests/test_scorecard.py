@@ -21,6 +21,8 @@ def walk(tripped: int = 0, falls: int = 0, error: float = 0.05, yaw: float = 0.0
         "vx_error_mean": error,
         "yaw_rate_mean": yaw,
         "max_temperature_C": {"FR_calf": 55.0, "FL_calf": 57.5},
+        "base_height_mean_m": 0.31,
+        "pitch_mean_rad": -0.02,
     }
 
 
@@ -67,8 +69,9 @@ def test_each_criterion_at_its_bounds(tmp_path: Path) -> None:
         "standing 30 min": False,
         "command table": True,
     }
-    robustness = next(row for row in scorecard(tmp_path, "s1") if row["criterion"] == "robustness table")
-    assert "over 0.15 in push_60N" in robustness["measured"]
+    measured = {row["criterion"]: row["measured"] for row in scorecard(tmp_path, "s1")}
+    assert "over 0.15 in push_60N" in measured["robustness table"]
+    assert measured["standing 30 min"].endswith("trunk 0.31 m, pitch -0.02 rad")
 
     rows[1] = command("left_0.3", [0.0, 0.3, 0.0], 0.11)  # a third of 0.3 is 0.1
     write(tmp_path, "commands", {"rows": rows})

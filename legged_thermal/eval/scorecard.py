@@ -82,7 +82,10 @@ def _walk(result: Result) -> tuple[bool, str]:
 
 
 def _standing(result: Result) -> tuple[bool, str]:
-    return result["tripped"] == 0 and result["falls"] == 0, _trips_falls_hottest(result)
+    # The posture beside the verdict: a robot that sits (nose up, rear calves unloaded) neither trips nor
+    # falls (docs/RESULTS.md, "Open").
+    posture = f"trunk {result['base_height_mean_m']} m, pitch {result['pitch_mean_rad']} rad"
+    return result["tripped"] == 0 and result["falls"] == 0, f"{_trips_falls_hottest(result)}, {posture}"
 
 
 def _robustness(rows: Rows) -> tuple[bool, str]:
