@@ -66,14 +66,10 @@ def int_at_least(minimum: int) -> Callable[[str], int]:
     return parse
 
 
-def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1 (env counts, iterations, steps)."""
-    return _number(text, int, lambda v: v >= 1, "an integer >= 1")
-
-
-def non_negative_int(text: str) -> int:
-    """An argparse type: an integer >= 0."""
-    return _number(text, int, lambda v: v >= 0, "an integer >= 0")
+positive_int = int_at_least(1)
+"""An argparse type: an integer >= 1 (env counts, iterations, steps)."""
+non_negative_int = int_at_least(0)
+"""An argparse type: an integer >= 0."""
 
 
 def positive_float(text: str) -> float:
