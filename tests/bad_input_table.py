@@ -35,7 +35,6 @@ import fault_trials
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "BAD_INPUT.md"
 SHIPPED = ROOT / "resources" / "policies"
-TRAIN_LOG = ROOT / "docs" / "results" / "train_logs" / "a1_baseline-fwd.mcap"
 
 
 @dataclass(frozen=True)
@@ -296,8 +295,8 @@ def make_files(tmp: Path) -> None:
         (tmp / name / "policy.pt").write_bytes(policy_bytes)
         (tmp / name / "policy.json").write_text(spec_text)
 
-    log = TRAIN_LOG.read_bytes()
-    (tmp / "train.mcap").write_bytes(log)
+    write_train_log(tmp / "train.mcap", iterations=170)
+    log = (tmp / "train.mcap").read_bytes()
     (tmp / "truncated.mcap").write_bytes(log[: len(log) * 3 // 5])
     (tmp / "notes.mcap").write_text("notes, not an MCAP file\n")
     (tmp / "empty_run").mkdir()
@@ -310,6 +309,20 @@ def make_files(tmp: Path) -> None:
     (tmp / "null_torques.json").write_text(json.dumps(endurance))
     (tmp / "scores").mkdir()
     (tmp / "scores" / "s1-endurance.json").write_text('{"tripped": 0}')
+
+
+def write_train_log(path: Path, iterations: int) -> None:
+    """A training log as train.py writes it: the logger's scalars, one message per iteration, in small chunks
+    so that a cut file keeps some iterations and loses others."""
+    from legged_thermal.eval.curves import TOPIC
+    from legged_thermal.telemetry import McapWriter
+
+    with McapWriter(path, chunk_size=2048) as writer:
+        for it in range(iterations):
+            scalars = {"Train/mean_reward": float(it), "tracking/lin_vel_xy_error": 1.0 / (1 + it)}
+            writer.log_scalars(
+                TOPIC, float(it), scalars | {"Perf/collection_time": 0.5, "Perf/learning_time": 1.0}
+            )
 
 
 def _negative_capacitance(thermal_toml: str) -> str:

@@ -43,7 +43,7 @@ from legged_thermal.sim.config import FAST_TRUNK_MPS
 
 ACTION_STD = 0.34
 """Default exploration noise on the actions: the mean std seed 1 of ``a1_thermal`` ended its training with
-(``docs/results/train_logs/a1_thermal-s1-recipe2.mcap``, ``Policy/mean_std``)."""
+(``Policy/mean_std`` of ``docs/results/train_logs/a1_thermal-s1-recipe2.mcap`` at commit 6968324)."""
 GROUPS = ("put_back", "fast", "all")
 
 
