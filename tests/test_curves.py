@@ -8,6 +8,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 
+from legged_thermal.errors import InputError
 from legged_thermal.eval.curves import TOPIC, load_run, main, plot_curves, wall_minutes
 from legged_thermal.telemetry import McapWriter
 from legged_thermal.telemetry.mcap_log import TopicNotFoundError, load_arrays
@@ -86,3 +87,24 @@ def test_a_killed_command_s_truncated_segment_gives_what_it_logged(tmp_path: Pat
     np.testing.assert_allclose(scalars["t"][-3:], [50.0, 51.0, 52.0])
     with pytest.raises(McapReadError, match="truncated"):
         load_run(killed)
+
+
+def test_a_resume_from_an_older_checkpoint_replaces_the_iterations_logged_after_it(tmp_path: Path) -> None:
+    """A command stopped at iteration 24 whose last checkpoint was 19 resumes at 20: the run keeps the
+    second command's iterations 20-24, once each; a segment of a command killed before its first
+    iteration is left out with a warning."""
+    run = tmp_path / "resumed"
+    write_run(run / "train.mcap", 25, thermal=False)
+    resumed = write_run(run / "train_2026-12-25_13-14-02.mcap", 10, thermal=True, start=20)
+    never = run / "train_2026-12-25_13-30-00.mcap"
+    never.write_bytes(resumed.read_bytes()[:40])  # its header, and no iteration
+    with pytest.warns(UserWarning, match="holds no iteration"):
+        scalars = load_run(run)
+    np.testing.assert_allclose(scalars["t"], np.arange(30.0), atol=1e-9)
+    cbf = scalars["reward/motor_temperature_cbf"]
+    assert np.isnan(cbf[:20]).all() and np.allclose(cbf[20:], -0.01 * np.arange(20, 30))
+    assert wall_minutes(scalars) == pytest.approx(30 * 1.5 / 60.0)
+    (run / "train.mcap").unlink()
+    resumed.unlink()
+    with pytest.warns(UserWarning), pytest.raises(InputError, match="no iteration is logged"):
+        load_run(run)

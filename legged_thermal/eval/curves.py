@@ -16,6 +16,7 @@ run that shared it included.
 
 from __future__ import annotations
 
+import itertools
 import os
 import warnings
 from collections.abc import Sequence
@@ -26,7 +27,7 @@ import numpy as np
 from legged_thermal.cli import ArgumentParser, run_main
 from legged_thermal.errors import InputError
 from legged_thermal.eval.plots import file_labels, save_figure
-from legged_thermal.telemetry.mcap_log import McapReadError, NotMcapFileError, load_arrays
+from legged_thermal.telemetry.mcap_log import McapReadError, NotMcapFileError, TopicNotFoundError, load_arrays
 
 TOPIC = "/train/scalars"
 """The channel ``train.py`` writes every iteration's scalars to."""
@@ -52,21 +53,33 @@ def wall_minutes(scalars: dict[str, np.ndarray]) -> float:
 def load_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """The scalars of one run: a ``train.mcap``, or a run folder's segments joined by iteration.
 
-    A quantity that one segment of a folder did not log (a setting changed on resume) is NaN there. A
-    truncated segment of a folder (the log of a command that was killed) gives the iterations logged
-    before the damage, with a warning naming it; a truncated file given alone is an error.
+    A segment's iterations from the next segment's first on are left out: that command resumed from an
+    older checkpoint, so the later segment's are the ones the policy kept. A quantity that one segment of a
+    folder did not log (a setting changed on resume) is NaN there. A truncated segment of a folder (the
+    log of a command that was killed) gives the iterations logged before the damage, and one without any
+    iteration is left out, each with a warning naming it; a truncated file given alone is an error.
 
     Raises:
         FileNotFoundError: If a folder holds no ``train*.mcap``.
+        InputError: If none of a folder's segments holds an iteration.
         McapReadError: If the file is truncated or not MCAP (a folder's segment: if not MCAP).
     """
     path = Path(path)
     if not path.is_dir():
         return load_arrays(path, TOPIC)
-    segments = [_segment(file) for file in path.glob("train*.mcap")]
-    if not segments:
+    files = sorted(path.glob("train*.mcap"))
+    if not files:
         raise FileNotFoundError(f"{path} is a folder without train*.mcap files (expected a run folder)")
+    segments = [segment for segment in map(_segment, files) if segment is not None]
+    if not segments:
+        raise InputError(f"no iteration is logged in the train*.mcap files of {path}")
     segments.sort(key=lambda segment: segment["t"][0])  # by iteration, whatever the file names say
+    # A resume from a checkpoint older than the last logged iteration repeats the iterations after it
+    # (iterations are whole numbers, their stamps within rounding of them).
+    segments = [
+        {key: values[segment["t"] < later["t"][0] - 0.5] for key, values in segment.items()}
+        for segment, later in itertools.pairwise(segments)
+    ] + segments[-1:]
     keys = {key for segment in segments for key in segment}
     return {
         key: np.concatenate([segment.get(key, np.full(len(segment["t"]), np.nan)) for segment in segments])
@@ -74,15 +87,20 @@ def load_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     }
 
 
-def _segment(path: Path) -> dict[str, np.ndarray]:
-    """The scalars of one ``train*.mcap`` of a run folder, as much of it as is readable."""
+def _segment(path: Path) -> dict[str, np.ndarray] | None:
+    """The scalars of one ``train*.mcap`` of a run folder, as much of it as is readable; None (with a
+    warning) when it holds no iteration (its command ended or was killed before the first)."""
     try:
-        return load_arrays(path, TOPIC)
-    except NotMcapFileError:
-        raise
-    except McapReadError as error:
-        warnings.warn(f"{error}; the curves show the iterations before the damage", stacklevel=3)
-        return load_arrays(path, TOPIC, allow_truncated=True)
+        try:
+            return load_arrays(path, TOPIC)
+        except NotMcapFileError:
+            raise
+        except McapReadError as error:
+            warnings.warn(f"{error}; the curves show the iterations before the damage", stacklevel=3)
+            return load_arrays(path, TOPIC, allow_truncated=True)
+    except TopicNotFoundError:
+        warnings.warn(f"{path} holds no iteration; left out", stacklevel=3)
+        return None
 
 
 def plot_curves(
