@@ -120,3 +120,28 @@ def test_the_command_line_prints_a_line_per_criterion_or_json(
     main([str(tmp_path), "s1", "--json"])
     printed = json.loads(capsys.readouterr().out)
     assert printed["label"] == "s1" and printed["rows"][0]["met"] is False
+
+
+def test_several_labels_print_one_markdown_table_a_column_each(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Seeds side by side: a row per criterion with its target, a cell per seed; a label without files
+    is an error, a repeated one a usage error (exit status 2)."""
+    write(tmp_path, "endurance", walk(tripped=16))
+    (tmp_path / "s2-endurance.json").write_text(json.dumps(walk()))
+    main([str(tmp_path), "s1", "s2", "--markdown"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "| evaluation | target | s1 | s2 |" and lines[1] == "|---|---|---|---|"
+    assert len(lines) == 2 + 8
+    flat = [cell.strip() for cell in lines[2].strip("|").split("|")]
+    assert flat[:2] == ["30 min, flat", "no trip or fall, error <= 0.1 m/s, yaw rate <= 0.05 rad/s"]
+    assert flat[2].startswith("NOT MET: 16 trip (median 20.0 min)") and flat[3].startswith("met: 0 trip")
+    assert lines[3].endswith("| not run | not run |")
+    main([str(tmp_path), "s1", "s2"])
+    plain = capsys.readouterr().out.splitlines()
+    assert plain[0] == "== s1" and plain[9] == "== s2" and plain[10].startswith("met      30 min, flat")
+    with pytest.raises(InputError, match="no result files 's3-"):
+        main([str(tmp_path), "s1", "s3", "--markdown"])
+    with pytest.raises(SystemExit) as usage:
+        main([str(tmp_path), "s1", "s1"])
+    assert usage.value.code == 2 and "labels repeat: ['s1', 's1']" in capsys.readouterr().err

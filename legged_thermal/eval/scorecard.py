@@ -4,6 +4,7 @@ files that ``scripts/evaluate_parallel.sh`` writes for one label:
     bash scripts/evaluate_parallel.sh --out logs/eval s1=logs/a1_thermal/s1/exported/policy.pt -- \\
         flat rough robustness sim2sim mismatch governor standing commands
     python -m legged_thermal.eval.scorecard logs/eval s1 [--json]
+    python -m legged_thermal.eval.scorecard logs/eval s1 s2 s3 --markdown   # the seeds side by side
 
 Every scenario is the project's: 16 robots, 3 kg, 1 m/s, motors from 35 C at 25 C ambient. The criteria
 (docs/RESULTS.md, "Open", has the reasons): 30 minutes on the flat, on the rough ground and on
@@ -121,35 +122,45 @@ def _commands(result: Result) -> tuple[bool, str]:
     return met, measured + f"; falls on {', '.join(falling) if falling else 'no command'}"
 
 
-CRITERIA: tuple[tuple[str, str, bool, Callable[[Any], tuple[bool, str]]], ...] = (
-    ("30 min, flat", "endurance", False, _walk),
-    ("30 min, rough ground", "endurance-rough", False, _walk),
-    ("robustness table", "robustness", True, _robustness),
-    ("30 min, Menagerie's A1", "sim2sim", False, _walk),
-    ("thermal mismatch: no fall", "mismatch", True, lambda rows: _mismatch(rows, "falls")),
+WALK_TARGET = f"no trip or fall, error <= {MAX_ERROR_MPS} m/s, yaw rate <= {MAX_YAW_RATE} rad/s"
+CRITERIA: tuple[tuple[str, str, bool, Callable[[Any], tuple[bool, str]], str], ...] = (
+    ("30 min, flat", "endurance", False, _walk, WALK_TARGET),
+    ("30 min, rough ground", "endurance-rough", False, _walk, WALK_TARGET),
+    ("robustness table", "robustness", True, _robustness, f"no fall, error <= {MAX_TABLE_ERROR_MPS} m/s"),
+    ("30 min, Menagerie's A1", "sim2sim", False, _walk, WALK_TARGET),
+    ("thermal mismatch: no fall", "mismatch", True, lambda rows: _mismatch(rows, "falls"), "no fall"),
     (
         "thermal mismatch with the governor: no trip",
         "governor",
         True,
         lambda rows: _mismatch(rows, "tripped"),
+        "no trip",
     ),
-    ("standing 30 min", "vx0-endurance", False, _standing),
-    ("command table", "commands", False, _commands),
+    ("standing 30 min", "vx0-endurance", False, _standing, "no trip or fall"),
+    (
+        "command table",
+        "commands",
+        False,
+        _commands,
+        f"{', '.join(TRACKED_COMMANDS)} tracked within a third; no fall in the paper's ranges",
+    ),
 )
 """Per criterion: its name, the NAME of its ``LABEL-NAME.json``, whether it is a table (rows, possibly split
-into ``LABEL-NAME-K.json``) and its judge, which gives ``(met, measured)``."""
+into ``LABEL-NAME-K.json``), its judge, which gives ``(met, measured)``, and its target in words."""
+MARKS = {True: "met", False: "NOT MET", None: "not run"}
+"""How a verdict prints."""
 
 
 def scorecard(folder: str | Path, label: str) -> list[dict[str, Any]]:
-    """One row per criterion: ``criterion``, ``met`` (True, False, or None without its files) and
-    ``measured`` (the figures it was judged on), from ``folder``'s ``LABEL-*.json``."""
+    """One row per criterion: ``criterion``, ``target``, ``met`` (True, False, or None without its files)
+    and ``measured`` (the figures it was judged on), from ``folder``'s ``LABEL-*.json``."""
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(
             f"no folder {str(folder)!r}: expected the --out folder of scripts/evaluate_parallel.sh"
         )
     rows = []
-    for criterion, name, table, judge in CRITERIA:
+    for criterion, name, table, judge, target in CRITERIA:
         path = folder / f"{label}-{name}.json"
         result = _rows(folder, label, name) if table else (_load(path) if path.exists() else None)
         try:
@@ -159,7 +170,7 @@ def scorecard(folder: str | Path, label: str) -> list[dict[str, Any]]:
                 f"{label}-{name}*.json in {str(folder)!r}: expected the result of evaluate_parallel.sh's "
                 f"{name} job, got {type(error).__name__}: {error}"
             ) from None
-        rows.append({"criterion": criterion, "met": met, "measured": measured})
+        rows.append({"criterion": criterion, "target": target, "met": met, "measured": measured})
     if all(row["met"] is None for row in rows):
         raise InputError(
             f"no result files '{label}-*.json' in {str(folder)!r}: expected evaluate_parallel.sh's"
@@ -167,21 +178,46 @@ def scorecard(folder: str | Path, label: str) -> list[dict[str, Any]]:
     return rows
 
 
-def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
-    """Command line: ``python -m legged_thermal.eval.scorecard FOLDER LABEL [--json]``."""
+def markdown(cards: dict[str, list[dict[str, Any]]]) -> str:
+    """The scorecards of several labels (e.g. the seeds of a task) as one Markdown table: a row per
+    criterion, a column per label."""
+    labels = list(cards)
+    lines = [
+        "| evaluation | target | " + " | ".join(labels) + " |",
+        "|---" * (2 + len(labels)) + "|",
+    ]
+    for i, (criterion, *_, target) in enumerate(CRITERIA):
+        verdicts = [cards[label][i] for label in labels]
+        cells = [MARKS[v["met"]] + ("" if v["met"] is None else f": {v['measured']}") for v in verdicts]
+        lines.append(f"| {criterion} | {target} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, list[dict[str, Any]]]:
+    """Command line: ``python -m legged_thermal.eval.scorecard FOLDER LABEL... [--json | --markdown]``."""
     parser = ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("folder", help="the --out folder of scripts/evaluate_parallel.sh")
-    parser.add_argument("label", help="the LABEL of its LABEL=POLICY")
-    parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")
+    parser.add_argument(
+        "labels", nargs="+", metavar="label", help="the LABEL of its LABEL=POLICY (several: seeds)"
+    )
+    output = parser.add_mutually_exclusive_group()
+    output.add_argument("--json", action="store_true", help="print each label's rows as one JSON line")
+    output.add_argument("--markdown", action="store_true", help="print one table, a column per label")
     args = parser.parse_args(argv)
-    rows = scorecard(args.folder, args.label)
-    if args.json:
-        print(json.dumps({"label": args.label, "rows": rows}))
-    else:
-        marks = {True: "met", False: "NOT MET", None: "not run"}
-        for row in rows:
-            print(f"{marks[row['met']]:8} {row['criterion']}: {row['measured']}")
-    return rows
+    if len(set(args.labels)) < len(args.labels):
+        parser.error(f"labels repeat: {args.labels}; expected each once")
+    cards = {label: scorecard(args.folder, label) for label in args.labels}
+    if args.markdown:
+        print(markdown(cards))
+    for label, rows in cards.items():
+        if args.json:
+            print(json.dumps({"label": label, "rows": rows}))
+        elif not args.markdown:
+            if len(cards) > 1:
+                print(f"== {label}")
+            for row in rows:
+                print(f"{MARKS[row['met']]:8} {row['criterion']}: {row['measured']}")
+    return cards
 
 
 if __name__ == "__main__":
