@@ -74,6 +74,7 @@ def test_summary_of_a_resumed_run(tmp_path: Path) -> None:
     assert first["seconds_first_to_last_iteration"] == 3.0
     assert (resumed["iterations_logged"], resumed["seconds_first_to_last_iteration"]) == (6, 5.0)
     assert resumed["command"] == "train.py _resumed"
+    assert summary["seconds_per_card"] == {"card": (100.0 + 3.0) + (100.0 + 5.0)}
     # 1000..10000 env-steps/s: median 5500, 10th percentile 1900, 90th 9100 (linear interpolation)
     assert summary["env_steps_per_s"] == {"median": 5500, "p10": 1900, "p90": 9100}
     assert summary["max_temperature_C"] == 150.0 and summary["iterations_with_a_motor_over_100C"] == 1

@@ -7,11 +7,12 @@ The run folder is what ``train.py`` writes: ``run_info*.json`` (one per command;
 ``train*.mcap`` (every iteration's scalars, :func:`legged_thermal.eval.curves.load_run`) and rsl-rl's
 TensorBoard events, whose wall-clock stamps time each part: from its command's start (``run_info``'s date)
 to its first and its last logged iteration. ``--wall-s`` is the whole run's wall time as the job runner
-measured it (start-up to export, all parts); without it the total is null. The bounds: a motor above
-100 C, a trunk above :data:`~legged_thermal.sim.config.FAST_TRUNK_MPS` (the iterations whose mean over
-their steps of the fastest of all robots passes it, after the runaway bound of ``SimConfig`` has put back
-the robots beyond that; and the robots per step past it, ``tracking/fast_trunks``, null in logs older than
-the count), and how many robots per step were put back (non-finite or runaway states).
+measured it (start-up to export, all parts); without it the total is null, and ``seconds_per_card`` sums
+each card's parts from their starts to their last iterations. The bounds: a motor above 100 C, a trunk
+above :data:`~legged_thermal.sim.config.FAST_TRUNK_MPS` (the iterations whose mean over their steps of the
+fastest of all robots passes it, after the runaway bound of ``SimConfig`` has put back the robots beyond
+that; and the robots per step past it, ``tracking/fast_trunks``, null in logs older than the count), and
+how many robots per step were put back (non-finite or runaway states).
 """
 
 from __future__ import annotations
@@ -83,6 +84,21 @@ def parts(run_dir: Path, stamps: np.ndarray) -> list[dict[str, Any]]:
     return rows
 
 
+def seconds_per_card(rows: list[dict[str, Any]]) -> dict[str, float] | None:
+    """Each card's seconds in the run's commands, from each start to its last logged iteration (the
+    start-up of train.py included, a compile before it not), summed over its parts; null when no part
+    logged an iteration."""
+    timed = [row for row in rows if row["seconds_to_first_iteration"] is not None]
+    if not timed:
+        return None
+    cards: dict[str, float] = {}
+    for row in timed:
+        card = str(row["card"])
+        seconds = row["seconds_to_first_iteration"] + row["seconds_first_to_last_iteration"]
+        cards[card] = round(cards.get(card, 0.0) + seconds, 1)
+    return cards
+
+
 def percentiles(values: np.ndarray) -> dict[str, float] | None:
     """Median, 10th and 90th percentile of the finite values, rounded; null without any."""
     values = values[np.isfinite(values)]
@@ -124,12 +140,14 @@ def summarise(run_dir: str | os.PathLike[str], wall_s: float | None = None) -> d
     temperature = scalars.get("thermal/max_temperature_C", np.full(iterations, np.nan))
     speed = scalars.get("tracking/max_base_speed_mps", np.full(iterations, np.nan))
     resets = scalars.get("sim/nonfinite_resets", np.full(iterations, np.nan))
+    commands = parts(run_dir, event_wall_times(run_dir))
     return {
         "task": first.get("task"),
         "seed": first.get("seed"),
         "num_envs": first.get("num_envs"),
         "versions": first.get("versions"),
-        "parts": parts(run_dir, event_wall_times(run_dir)),
+        "parts": commands,
+        "seconds_per_card": seconds_per_card(commands),
         "iterations": iterations,
         "last_iteration": int(scalars["t"][-1]) if iterations else None,
         "env_steps": iterations * steps * first["num_envs"] if "num_envs" in first else None,
