@@ -209,14 +209,15 @@ def main(argv: Sequence[str] | None = None) -> dict[str, list[dict[str, Any]]]:
     cards = {label: scorecard(args.folder, label) for label in args.labels}
     if args.markdown:
         print(markdown(cards))
+        return cards
     for label, rows in cards.items():
         if args.json:
             print(json.dumps({"label": label, "rows": rows}))
-        elif not args.markdown:
-            if len(cards) > 1:
-                print(f"== {label}")
-            for row in rows:
-                print(f"{MARKS[row['met']]:8} {row['criterion']}: {row['measured']}")
+            continue
+        if len(cards) > 1:
+            print(f"== {label}")
+        for row in rows:
+            print(f"{MARKS[row['met']]:8} {row['criterion']}: {row['measured']}")
     return cards
 
 
