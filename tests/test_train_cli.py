@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from legged_thermal.envs.tasks import TASKS
+from legged_thermal.learning.checkpoint import load_checkpoint
 from legged_thermal.telemetry import read_mcap
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -90,9 +91,11 @@ def test_resume_continues_the_latest_checkpoint(tmp_path: Path) -> None:
     assert "starting from the networks of" in thermal.stdout and "it     0/1" in thermal.stdout
     spec = json.loads((tmp_path / "a1_thermal" / "t" / "exported" / "policy.json").read_text())
     assert spec["task"] == "a1_thermal"
-    # The iteration count starts at 0; the curricula go on after the baseline's 181 iterations (0-180)
-    assert "(curricula at iteration 181)" in thermal.stdout and "note:" not in thermal.stdout
-    assert curriculum_logged(tmp_path / "a1_thermal" / "t") == pytest.approx(181 * 8 / 4800, abs=0.01)
+    # The iteration count starts at 0; the curricula go on after the baseline's iterations (0 to its "iter")
+    done = load_checkpoint(shipped, map_location="cpu")["iter"] + 1
+    assert f"(curricula at iteration {done})" in thermal.stdout and "note:" not in thermal.stdout
+    progress = curriculum_logged(tmp_path / "a1_thermal" / "t")
+    assert progress == pytest.approx(min(1.0, done * 8 / 4800), abs=0.01) and progress > 0.0
 
 
 def curriculum_logged(run: Path) -> float:

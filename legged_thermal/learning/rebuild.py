@@ -1,8 +1,8 @@
 """Rebuild a training checkpoint from an exported policy, to fine-tune a shipped policy that has none.
 
-    python -m legged_thermal.learning.rebuild --policy resources/policies/a1_thermal/policy.pt \\
-        --donor resources/policies/a1_baseline/checkpoint.pt --out logs/a1_thermal/rebuilt/model_0.pt
-    python train.py --task a1_thermal --init-from logs/a1_thermal/rebuilt/model_0.pt ...
+    python -m legged_thermal.learning.rebuild --policy resources/policies/a1_thermal_adaptive/policy.pt \\
+        --donor resources/policies/a1_baseline/checkpoint.pt --out logs/a1_thermal_adaptive/rebuilt/model_0.pt
+    python train.py --task a1_thermal_adaptive --init-from logs/a1_thermal_adaptive/rebuilt/model_0.pt ...
 
 An export (:func:`~legged_thermal.learning.export.export_policy`) keeps the actor's deterministic path only:
 the observation normaliser, the HIO history encoder and the MLP head. Those come from the export; everything
@@ -67,7 +67,8 @@ def rebuild_checkpoint(
         SpecMismatchError: The export's ``policy.json`` differs from the donor's spec in the observation
             layout (:data:`~legged_thermal.learning.export.REQUIRED_SPEC_KEYS`), or one of its parameters
             has no counterpart of the same shape in the donor's actor.
-        ValueError: ``std`` is not positive.
+        ValueError: ``std`` is not positive, or the export is mirror-averaged: the mean of the actor and its
+            mirror image is no single actor (its run's checkpoint is what to fine-tune).
     """
     if std is not None and not std > 0:
         raise ValueError(f"std must be a positive action noise, got {std}")
@@ -75,6 +76,11 @@ def rebuild_checkpoint(
     module, export_spec = load_exported_policy(
         policy_path, {key: donor_spec[key] for key in REQUIRED_SPEC_KEYS if key in donor_spec}
     )
+    if export_spec.get("mirror_averaged"):
+        raise ValueError(
+            f"{policy_path}: policy.json mirror_averaged is true: the export is the mean of the actor and "
+            "its mirror image, not one actor; fine-tune from its run's checkpoint instead"
+        )
     exported = module.state_dict()
     rebuilt = copy.deepcopy(donor)
     actor = rebuilt["actor_state_dict"]
