@@ -58,7 +58,7 @@ job() { local name=$1; shift; printf '%s\t%s\n' "$name" "$*" >> "$jobfile"; }
 for spec in "${specs[@]}"; do
   [[ $spec == *=* ]] || bad "'$spec': expected LABEL=POLICY"
   label=${spec%%=*} policy=${spec#*=}
-  [[ $label =~ ^[A-Za-z0-9_.]+$ ]] || bad "label '$label': expected letters, digits, '_' and '.'"
+  [[ $label =~ ^[A-Za-z0-9_.-]+$ ]] || bad "label '$label': expected letters, digits, '_', '.' and '-'"
   [ -f "$policy" ] || [ -f "resources/policies/$policy/policy.pt" ] || bad "no policy '$policy' for '$label'"
   for evaluation in "${evaluations[@]}"; do
     case $evaluation in

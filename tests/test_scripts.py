@@ -51,6 +51,7 @@ def script_with_stand_in(
         ("evaluate_parallel.sh", ["--jobs", "0", "a=a1_thermal"], "--jobs must be a positive integer"),
         ("evaluate_parallel.sh", ["a=a1_thermal", "--", "walk"], "unknown evaluation 'walk'"),
         ("evaluate_parallel.sh", ["a=no_such_policy"], "no policy 'no_such_policy' for 'a'"),
+        ("evaluate_parallel.sh", ["a/b=a1_thermal"], "label 'a/b': expected letters, digits"),
         ("pack_runs.sh", ["a1_thermal", "nothing_here"], "no run 'logs/a1_thermal/nothing_here'"),
         ("unpack_runs.sh", ["/nonexistent"], "no folder '/nonexistent'"),
     ],
