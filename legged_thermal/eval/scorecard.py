@@ -186,10 +186,9 @@ def markdown(cards: dict[str, list[dict[str, Any]]]) -> str:
         "| evaluation | target | " + " | ".join(labels) + " |",
         "|---" * (2 + len(labels)) + "|",
     ]
-    for i, (criterion, *_, target) in enumerate(CRITERIA):
-        verdicts = [cards[label][i] for label in labels]
+    for verdicts in zip(*cards.values(), strict=True):  # one criterion, every label's verdict
         cells = [MARKS[v["met"]] + ("" if v["met"] is None else f": {v['measured']}") for v in verdicts]
-        lines.append(f"| {criterion} | {target} | " + " | ".join(cells) + " |")
+        lines.append(f"| {verdicts[0]['criterion']} | {verdicts[0]['target']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
